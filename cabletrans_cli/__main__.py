@@ -1,0 +1,3 @@
+from cabletrans_cli.cli import app
+
+app()
