@@ -1,0 +1,120 @@
+"""The payload cascade of the seed (Sec. II-C), one instance per robot.
+
+1. payload force  F_d = m0 (a_r - g + Kp e_p + Kd e_v + Ki int e_p)
+2. allocation     mu_d = allocate(F_d)   (this robot keeps its own row mu_id)
+3. cable loop     u = u_par + u_perp tracks q_d = -mu_id / |mu_id|
+4. thrust and attitude from u (the single-robot inner loop, `lee.attitude_control`)
+
+An instance sees only what the robot would measure in flight: the payload's position and
+velocity, its own full state, and the other robots' positions (for constraint-based
+allocation). Desired cable rates and their derivatives are taken as zero, as on board.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from enum import Enum
+
+from cabletrans_cli import vec3 as v
+from cabletrans_cli.control.allocation import Allocation
+from cabletrans_cli.control.lee import AttitudeGains, Command, PositionGains, finish
+from cabletrans_cli.control.trajectory import Reference
+from cabletrans_cli.dynamics import PayloadState, RobotState
+from cabletrans_cli.model import RobotModel
+from cabletrans_cli.vec3 import Vec
+
+
+class PayloadAcceleration(str, Enum):
+    """Which payload acceleration feeds u_par (seed Sec. IV-C.2)."""
+
+    reference = "reference"  # the reference acceleration: what flew in the seed
+    zero = "zero"  # slow motions only
+    estimated = "estimated"  # finite difference of the measured payload velocity: noisy in flight
+
+
+@dataclass(frozen=True, slots=True)
+class CableGains:
+    kq: Vec  # 1/s^2
+    kw: Vec  # 1/s
+
+
+class PayloadController:
+    def __init__(
+        self,
+        index: int,
+        model: RobotModel,
+        cable_length: float,
+        payload_mass: float,
+        allocator,
+        payload_gains: PositionGains,
+        cable_gains: CableGains,
+        attitude_gains: AttitudeGains,
+        acceleration: PayloadAcceleration,
+        gravity: float,
+        dt: float,
+    ):
+        self.index = index
+        self.model = model
+        self.length = cable_length
+        self.payload_mass = payload_mass
+        self.allocator = allocator
+        self.payload_gains = payload_gains
+        self.cable_gains = cable_gains
+        self.attitude_gains = attitude_gains
+        self.acceleration = PayloadAcceleration(acceleration)
+        self.gravity = gravity
+        self.dt = dt
+        self.integral: Vec = v.ZERO
+        self._last_payload_velocity: Vec | None = None
+
+    def payload_force(self, payload: PayloadState, reference: Reference) -> Vec:
+        e_p = v.sub(reference.position, payload.position)
+        e_v = v.sub(reference.velocity, payload.velocity)
+        self.integral = v.add(self.integral, v.scale(self.dt, e_p))
+        g = self.payload_gains
+        acc = v.add(
+            v.add(reference.acceleration, (0.0, 0.0, self.gravity)),
+            v.add(v.add(v.mul(g.kp, e_p), v.mul(g.kd, e_v)), v.mul(g.ki, self.integral)),
+        )
+        return v.scale(self.payload_mass, acc)
+
+    def _acceleration_minus_gravity(self, payload: PayloadState, reference: Reference) -> Vec:
+        """a0 - g as this robot believes it (the payload's acceleration is not measured)."""
+        up = (0.0, 0.0, self.gravity)
+        if self.acceleration is PayloadAcceleration.reference:
+            return v.add(reference.acceleration, up)
+        if self.acceleration is PayloadAcceleration.zero:
+            return up
+        last, self._last_payload_velocity = self._last_payload_velocity, payload.velocity
+        if last is None:
+            return up
+        return v.add(v.scale(1.0 / self.dt, v.sub(payload.velocity, last)), up)
+
+    def update(
+        self, payload: PayloadState, robots: tuple[RobotState, ...], reference: Reference
+    ) -> tuple[Command, Allocation]:
+        force = self.payload_force(payload, reference)
+        allocation = self.allocator.allocate(force, tuple(r.position for r in robots), payload.position)
+        mu = allocation.mu[self.index]
+        me = robots[self.index]
+        u = self.cable_force(mu, me, payload, self._acceleration_minus_gravity(payload, reference))
+        return finish(u, reference.yaw, me, self.model, self.attitude_gains, mu), allocation
+
+    def cable_force(self, mu: Vec, me: RobotState, payload: PayloadState, acc: Vec) -> Vec:
+        """u_i = u_par + u_perp from the measured cable state (q, w) and the desired cable force."""
+        m, l = self.model.mass, self.length
+        q = v.normalize(v.sub(payload.position, me.position))
+        dq = v.scale(1.0 / l, v.sub(payload.velocity, me.velocity))
+        dq = v.sub(dq, v.scale(v.dot(dq, q), q))  # only the part that turns the cable
+        w = v.cross(q, dq)
+        q_acc = v.dot(q, acc)
+        u_par = v.scale(v.dot(q, mu) + m * l * v.dot(w, w) + m * q_acc, q)
+
+        mu_norm = v.norm(mu)
+        # No desired direction without a desired force (a massless payload): no cable error.
+        e_q = v.cross(v.scale(-1.0 / mu_norm, mu), q) if mu_norm > 1e-9 else v.ZERO
+        g = self.cable_gains
+        correction = v.scale(-1.0, v.add(v.mul(g.kq, e_q), v.mul(g.kw, w)))
+        # u_perp = m l hat(q) correction - m hat(q)^2 acc, with -hat(q)^2 acc = acc - q (q . acc)
+        u_perp = v.add(v.scale(m * l, v.cross(q, correction)), v.scale(m, v.sub(acc, v.scale(q_acc, q))))
+        return v.add(u_par, u_perp)

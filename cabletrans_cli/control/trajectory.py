@@ -1,0 +1,293 @@
+"""Reference trajectories for the payload (or a single robot).
+
+Every trajectory is a callable ``traj(t) -> Reference``. They are evaluated 500 times per
+simulated second inside a loop that must run well faster than real time, so ``__call__`` uses
+plain floats and ``math`` only; any numpy work happens once, in the constructors.
+"""
+
+from __future__ import annotations
+
+import math
+from bisect import bisect_right
+from pathlib import Path
+from typing import Any, NamedTuple, Protocol, Sequence
+
+import numpy as np
+
+from cabletrans_cli.errors import InputError
+
+Vec3 = tuple[float, float, float]
+_ZERO: Vec3 = (0.0, 0.0, 0.0)
+
+
+class Reference(NamedTuple):
+    position: Vec3  # m, world frame
+    velocity: Vec3  # m/s
+    acceleration: Vec3  # m/s^2
+    yaw: float  # rad
+
+
+class Trajectory(Protocol):
+    def __call__(self, t: float) -> Reference: ...
+
+
+def _vec3(v: Sequence[float], what: str) -> Vec3:
+    if len(v) != 3:
+        raise ValueError(f"{what} must have 3 components (x, y, z), got {len(v)}")
+    return (float(v[0]), float(v[1]), float(v[2]))
+
+
+class Hover:
+    """Hold one position at rest."""
+
+    def __init__(self, position: Sequence[float], yaw: float = 0.0) -> None:
+        # Built once: a hover reference never changes.
+        self._ref = Reference(_vec3(position, "position"), _ZERO, _ZERO, float(yaw))
+
+    def __call__(self, t: float) -> Reference:
+        return self._ref
+
+
+class Waypoints:
+    """Rest-to-rest minimum-jerk segments between timed waypoints.
+
+    Each segment is the quintic with zero velocity and acceleration at both ends, so the
+    reference stops at every waypoint. Before the first time the first waypoint is held,
+    after the last time the last one.
+    """
+
+    def __init__(
+        self,
+        times: Sequence[float],
+        positions: Sequence[Sequence[float]],
+        yaw: float = 0.0,
+    ) -> None:
+        if len(times) == 0:
+            raise ValueError("waypoints need at least one entry")
+        if len(times) != len(positions):
+            raise ValueError(
+                f"got {len(times)} waypoint times but {len(positions)} positions"
+            )
+        self._times = [float(t) for t in times]
+        for k in range(1, len(self._times)):
+            if not self._times[k] > self._times[k - 1]:
+                raise ValueError(
+                    f"waypoint times must increase strictly, but time[{k}] = "
+                    f"{self._times[k]} follows {self._times[k - 1]}"
+                )
+        self._points = [_vec3(p, f"waypoint {k} position") for k, p in enumerate(positions)]
+        self._yaw = float(yaw)
+        # Endpoint holds are constant: precompute them.
+        self._first = Reference(self._points[0], _ZERO, _ZERO, self._yaw)
+        self._last = Reference(self._points[-1], _ZERO, _ZERO, self._yaw)
+        # Per segment: start time, duration, start point, displacement.
+        self._segments = [
+            (
+                self._times[k],
+                self._times[k + 1] - self._times[k],
+                self._points[k],
+                tuple(b - a for a, b in zip(self._points[k], self._points[k + 1])),
+            )
+            for k in range(len(self._times) - 1)
+        ]
+
+    def __call__(self, t: float) -> Reference:
+        times = self._times
+        if t <= times[0]:
+            return self._first
+        if t >= times[-1]:
+            return self._last
+        t0, T, p0, d = self._segments[bisect_right(times, t) - 1]
+        u = (t - t0) / T
+        u2 = u * u
+        u3 = u2 * u
+        # s(u) = 10u^3 - 15u^4 + 6u^5 and its time derivatives.
+        s = u3 * (10.0 - 15.0 * u + 6.0 * u2)
+        ds = 30.0 * u2 * (1.0 - 2.0 * u + u2) / T
+        dds = 60.0 * u * (1.0 - 3.0 * u + 2.0 * u2) / (T * T)
+        dx, dy, dz = d
+        return Reference(
+            (p0[0] + s * dx, p0[1] + s * dy, p0[2] + s * dz),
+            (ds * dx, ds * dy, ds * dz),
+            (dds * dx, dds * dy, dds * dz),
+            self._yaw,
+        )
+
+
+class Figure8:
+    """Figure-8 (lemniscate of Gerono) in the horizontal plane at constant height.
+
+    x = cx + ax sin(phi), y = cy + ay sin(2 phi): ``amplitude`` is the peak offset from the
+    centre along each axis, and the figure starts at the centre (phi = 0 at t = 0). With
+    ``ramp`` > 0 the phase rate rises from 0 to 2 pi / period along a quintic smoothstep, so
+    the reference starts at rest and velocity and acceleration stay continuous; without a
+    ramp it starts at full speed. Before t = 0 the centre is held at rest.
+    """
+
+    def __init__(
+        self,
+        center: Sequence[float],
+        amplitude: Sequence[float],
+        period: float,
+        ramp: float = 0.0,
+        yaw: float = 0.0,
+    ) -> None:
+        if len(amplitude) != 2:
+            raise ValueError(f"amplitude must be (ax, ay), got {len(amplitude)} values")
+        if not period > 0.0:
+            raise ValueError(f"period must be positive, got {period}")
+        if not ramp >= 0.0:
+            raise ValueError(f"ramp must be zero or positive, got {ramp}")
+        self._c = _vec3(center, "center")
+        self._ax = float(amplitude[0])
+        self._ay = float(amplitude[1])
+        self._w = 2.0 * math.pi / float(period)
+        self._ramp = float(ramp)
+        self._yaw = float(yaw)
+        self._rest = Reference(self._c, _ZERO, _ZERO, self._yaw)
+
+    def _phase(self, t: float) -> tuple[float, float, float]:
+        """phi, dphi/dt, d2phi/dt2 at t >= 0."""
+        w, R = self._w, self._ramp
+        if t >= R:
+            # The ramp covers half the phase a full-rate start would (integral of smoothstep
+            # over [0, 1] is 1/2), hence the R/2 lag.
+            return w * (t - 0.5 * R), w, 0.0
+        u = t / R
+        u2 = u * u
+        u3 = u2 * u
+        # rate = w * s(u), s the quintic smoothstep; phi is its integral.
+        phi = w * R * u2 * u2 * (2.5 - 3.0 * u + u2)
+        rate = w * u3 * (10.0 - 15.0 * u + 6.0 * u2)
+        acc = w * 30.0 * u2 * (1.0 - 2.0 * u + u2) / R
+        return phi, rate, acc
+
+    def __call__(self, t: float) -> Reference:
+        if t < 0.0:
+            return self._rest
+        phi, dphi, ddphi = self._phase(t)
+        s1, c1 = math.sin(phi), math.cos(phi)
+        s2, c2 = math.sin(2.0 * phi), math.cos(2.0 * phi)
+        ax, ay = self._ax, self._ay
+        cx, cy, cz = self._c
+        dphi2 = dphi * dphi
+        return Reference(
+            (cx + ax * s1, cy + ay * s2, cz),
+            (ax * c1 * dphi, 2.0 * ay * c2 * dphi, 0.0),
+            (
+                ax * (c1 * ddphi - s1 * dphi2),
+                ay * (2.0 * c2 * ddphi - 4.0 * s2 * dphi2),
+                0.0,
+            ),
+            self._yaw,
+        )
+
+
+class CsvTrajectory:
+    """Sampled reference: each column interpolated linearly, clamped outside [t0, tN]."""
+
+    COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
+
+    def __init__(self, t: Any, pos: Any, vel: Any, acc: Any, yaw: float = 0.0) -> None:
+        t = np.asarray(t, dtype=float).reshape(-1)
+        arrays = {}
+        for name, a in (("pos", pos), ("vel", vel), ("acc", acc)):
+            a = np.asarray(a, dtype=float).reshape(-1, 3)
+            if a.shape[0] != t.shape[0]:
+                raise ValueError(f"{name} has {a.shape[0]} rows but t has {t.shape[0]}")
+            arrays[name] = a
+        if t.shape[0] == 0:
+            raise ValueError("a sampled trajectory needs at least one row")
+        if not np.all(np.isfinite(t)) or np.any(np.diff(t) <= 0.0):
+            raise ValueError("sample times must be finite and strictly increasing")
+        self._yaw = float(yaw)
+        # Python lists: indexing numpy scalars in __call__ would cost far more than the math.
+        self._t = t.tolist()
+        self._rows = np.hstack([arrays["pos"], arrays["vel"], arrays["acc"]]).tolist()
+        self._first = self._ref(self._rows[0])
+        self._last = self._ref(self._rows[-1])
+
+    def _ref(self, r: Sequence[float]) -> Reference:
+        return Reference((r[0], r[1], r[2]), (r[3], r[4], r[5]), (r[6], r[7], r[8]), self._yaw)
+
+    @classmethod
+    def from_file(cls, path: str | Path, yaw: float = 0.0) -> CsvTrajectory:
+        """Read a CSV with a header row naming the columns t,x,y,z,vx,vy,vz,ax,ay,az."""
+        path = Path(path)
+        try:
+            data = np.genfromtxt(path, delimiter=",", names=True, dtype=float, encoding="utf-8")
+        except (OSError, ValueError) as exc:
+            raise InputError(f"cannot read trajectory file {path}: {exc}") from None
+        names = data.dtype.names or ()
+        missing = [c for c in cls.COLUMNS if c not in names]
+        if missing:
+            raise InputError(
+                f"trajectory file {path} lacks column(s) {', '.join(missing)}; "
+                f"expected a header row with {','.join(cls.COLUMNS)}"
+            )
+        data = np.atleast_1d(data)  # a one-row file comes back 0-d
+        cols = {c: data[c] for c in cls.COLUMNS}
+        if any(np.isnan(v).any() for v in cols.values()):
+            raise InputError(f"trajectory file {path} has empty or non-numeric cells")
+        try:
+            return cls(
+                cols["t"],
+                np.column_stack([cols["x"], cols["y"], cols["z"]]),
+                np.column_stack([cols["vx"], cols["vy"], cols["vz"]]),
+                np.column_stack([cols["ax"], cols["ay"], cols["az"]]),
+                yaw=yaw,
+            )
+        except ValueError as exc:
+            raise InputError(f"trajectory file {path}: {exc}") from None
+
+    def __call__(self, t: float) -> Reference:
+        ts = self._t
+        if t <= ts[0]:
+            return self._first
+        if t >= ts[-1]:
+            return self._last
+        k = bisect_right(ts, t) - 1
+        a = self._rows[k]
+        b = self._rows[k + 1]
+        w = (t - ts[k]) / (ts[k + 1] - ts[k])
+        r = [x + w * (y - x) for x, y in zip(a, b)]
+        return self._ref(r)
+
+
+def _field(obj: Any, name: str, default: Any = None) -> Any:
+    # Spec models use attributes; plain dicts (e.g. straight from YAML) are accepted too.
+    if isinstance(obj, dict):
+        return obj.get(name, default)
+    return getattr(obj, name, default)
+
+
+def make_trajectory(reference_spec: Any) -> Trajectory:
+    """Build the trajectory a spec's ``reference`` section describes (dispatch on ``type``)."""
+    kind = _field(reference_spec, "type")
+    kind = getattr(kind, "value", kind)  # str-valued enums
+    yaw = float(_field(reference_spec, "yaw", 0.0) or 0.0)
+    try:
+        if kind == "hover":
+            return Hover(_field(reference_spec, "position"), yaw=yaw)
+        if kind == "waypoints":
+            wps = list(_field(reference_spec, "waypoints") or ())
+            return Waypoints(
+                [_field(w, "time") for w in wps],
+                [_field(w, "position") for w in wps],
+                yaw=yaw,
+            )
+        if kind == "figure8":
+            return Figure8(
+                _field(reference_spec, "center"),
+                _field(reference_spec, "amplitude"),
+                _field(reference_spec, "period"),
+                ramp=float(_field(reference_spec, "ramp", 0.0) or 0.0),
+                yaw=yaw,
+            )
+        if kind == "csv":
+            return CsvTrajectory.from_file(_field(reference_spec, "file"), yaw=yaw)
+    except (TypeError, ValueError) as exc:
+        raise InputError(f"reference ({kind}): {exc}") from None
+    raise InputError(
+        f"reference.type must be one of hover, waypoints, figure8, csv, got {kind!r}"
+    )

@@ -1,0 +1,395 @@
+"""Experiment spec: values, defaults, round trip and one-sentence errors."""
+
+import copy
+import math
+import os
+
+import pytest
+import yaml
+
+from cabletrans_cli.errors import InputError
+from cabletrans_cli.spec import (
+    CSV_COLUMNS,
+    Experiment,
+    load_csv_trajectory,
+    load_spec,
+    parse_spec,
+    with_overrides,
+)
+
+SEED = """\
+name: paper_hover_baseline
+payload:
+  mass: 0.010
+robots:
+  - name: cf1
+    uri: radio://0/80/2M/E7E7E7E701
+    cable: {length: 1.0, angles: {from_vertical: 35, azimuth: 90}}
+  - name: cf2
+    uri: radio://0/80/2M/E7E7E7E702
+    cable: {length: 1.0, angles: {from_vertical: 35, azimuth: -90}}
+reference: {type: hover, position: [0, 0, 0]}
+"""
+
+S35, C35 = math.sin(math.radians(35)), math.cos(math.radians(35))
+
+
+def seed_dict():
+    return yaml.safe_load(SEED)
+
+
+def error_of(data=None, text=None, **kwargs):
+    """The InputError message for a spec dict or text; fails if the spec is accepted."""
+    if text is None:
+        text = yaml.safe_dump(data, sort_keys=False)
+    with pytest.raises(InputError) as info:
+        parse_spec(text, source="x.yaml", **kwargs)
+    message = str(info.value)
+    assert message and len(message.splitlines()) == 1, message
+    return message
+
+
+def test_seed_values_and_defaults(tmp_path):
+    path = tmp_path / "seed.yaml"
+    path.write_text(SEED)
+    exp = load_spec(path)
+    assert isinstance(exp, Experiment)
+    assert exp.name == "paper_hover_baseline"
+    assert (exp.duration, exp.physics_step, exp.control_rate, exp.log_rate) == (10.0, 0.001, 500.0, 100.0)
+    assert exp.gravity == 9.81 and exp.collision_distance == 0.1
+    assert exp.on_collision == "continue" and exp.ground is None
+    assert exp.payload.mass == 0.010
+    assert exp.payload.position == (0.0, 0.0, 0.0) and exp.payload.velocity == (0.0, 0.0, 0.0)
+    cf1, cf2 = exp.robots
+    assert cf1.name == "cf1" and cf1.uri == "radio://0/80/2M/E7E7E7E701"
+    assert cf1.mass == 0.034 and cf1.arm_length == 0.046
+    assert cf1.inertia == (16.571710e-6, 16.655602e-6, 29.261652e-6)
+    assert cf1.torque_thrust_ratio == 0.006 and cf1.max_motor_force == 0.12
+    assert cf1.position is None and cf1.cable.length == 1.0
+    assert exp.controller.allocation == "min_norm"
+    assert exp.controller.payload_acceleration == "reference"
+    gains = exp.controller.gains
+    assert gains.payload.kp == (6.0, 6.0, 40.0) and gains.payload.kd == (5.0, 5.0, 25.0)
+    assert gains.payload.ki == (0.0, 0.0, 0.0)
+    assert gains.cable.kq == (20.0, 20.0, 20.0) and gains.cable.kw == (10.0, 10.0, 10.0)
+    assert gains.position.kp == (7.0, 7.0, 7.0) and gains.position.kd == (4.0, 4.0, 4.0)
+    assert gains.attitude.kr == (0.01, 0.01, 0.01)
+    assert gains.attitude.komega == (0.001, 0.001, 0.002)
+    assert exp.reference.type == "hover" and exp.reference.position == (0.0, 0.0, 0.0)
+    assert exp.reference.yaw == 0.0
+    assert exp.control_substeps == 2
+    assert all(isinstance(v, float) for v in cf1.inertia + exp.reference.position)
+
+
+def test_angles_resolve_to_direction():
+    exp = parse_spec(SEED)
+    cf1, cf2 = exp.robots
+    assert cf1.cable.direction == pytest.approx((0.0, -S35, -C35), abs=1e-15)
+    assert cf2.cable.direction == pytest.approx((0.0, S35, -C35), abs=1e-15)
+    # cf1 sits on +y, cf2 on -y, both 1 m from the payload
+    p1, p2 = exp.initial_robot_positions()
+    assert p1 == pytest.approx((0.0, S35, C35)) and p2 == pytest.approx((0.0, -S35, C35))
+
+
+def test_direction_default_and_normalised():
+    data = seed_dict()
+    del data["robots"][0]["cable"]["angles"]
+    data["robots"][1]["cable"] = {"length": 0.5, "direction": [0, 0, -1.0005]}
+    exp = parse_spec(yaml.safe_dump(data))
+    assert exp.robots[0].cable.direction == (0.0, 0.0, -1.0)
+    assert exp.robots[1].cable.direction == pytest.approx((0.0, 0.0, -1.0), abs=1e-15)
+
+
+def test_scalar_gains_broadcast_and_aliases():
+    data = seed_dict()
+    data["controller"] = {
+        "allocation": "min-norm",
+        "gains": {"payload": {"kp": 12, "kd": [1, 2, 3]}, "attitude": {"kr": 0.01}},
+    }
+    gains = parse_spec(yaml.safe_dump(data)).controller.gains
+    assert gains.payload.kp == (12.0, 12.0, 12.0) and gains.payload.kd == (1.0, 2.0, 3.0)
+    assert gains.attitude.kr == (0.01, 0.01, 0.01)
+    assert gains.attitude.komega == (0.001, 0.001, 0.002)
+
+
+def test_exponent_without_dot_is_a_float():
+    exp = parse_spec(SEED + "physics_step: 1e-3\n")
+    assert exp.physics_step == 0.001
+
+
+def test_no_payload_robots_get_positions():
+    text = "name: solo\nrobots: [{name: cf1}, {name: cf2, position: [1, 0, 0]}]\nreference: {type: hover}\n"
+    exp = parse_spec(text)
+    assert exp.payload is None
+    assert exp.robots[0].position == (0.0, 0.0, 0.0) and exp.robots[1].position == (1.0, 0.0, 0.0)
+    assert exp.robots[0].cable is None
+    assert exp.initial_robot_positions() == ((0.0, 0.0, 0.0), (1.0, 0.0, 0.0))
+    assert parse_spec(exp.to_yaml()) == exp
+
+
+@pytest.mark.parametrize(
+    "reference",
+    [
+        {"type": "hover", "position": [0, 0, 0.4], "yaw": 0.3},
+        {"type": "waypoints", "waypoints": [{"time": 0, "position": [0, 0, 0]}, {"time": 2, "position": [1, 0, 0]}]},
+        {"type": "figure8", "amplitude": [1, 0.5], "period": 8, "ramp": 0},
+    ],
+)
+def test_to_yaml_round_trip(reference):
+    data = seed_dict()
+    data["reference"] = reference
+    data["ground"] = {"height": -0.5}
+    data["controller"] = {"allocation": "qp", "gains": {"cable": {"kq": 14}}}
+    exp = parse_spec(yaml.safe_dump(data))
+    dumped = exp.to_yaml()
+    again = parse_spec(dumped)
+    assert again == exp
+    assert again.to_yaml() == dumped
+    assert "angles" not in dumped and "direction" in dumped
+
+
+def test_round_trip_keeps_strings_that_look_like_numbers():
+    exp = parse_spec(SEED.replace("paper_hover_baseline", "'1e3'"))
+    assert exp.name == "1e3"
+    assert parse_spec(exp.to_yaml()) == exp
+
+
+def test_copies_and_overrides():
+    exp = parse_spec(SEED)
+    assert exp.model_copy(update={"duration": 3.0}).duration == 3.0
+    changed = with_overrides(exp, duration=2, allocation="qp")
+    assert changed.duration == 2.0 and changed.controller.allocation == "qp"
+    assert changed.robots == exp.robots and exp.controller.allocation == "min_norm"
+    assert with_overrides(exp) == exp
+    assert with_overrides(exp, allocation="min-norm").controller.allocation == "min_norm"
+    with pytest.raises(InputError, match="duration: must be greater than 0"):
+        with_overrides(exp, duration=-1)
+    with pytest.raises(InputError, match="controller.allocation: expected one of: min_norm, qp"):
+        with_overrides(exp, allocation="magic")
+
+
+def _set(path, value):
+    def apply(data):
+        *head, last = path
+        node = data
+        for key in head:
+            node = node[key]
+        node[last] = value
+
+    return apply
+
+
+def _drop(path):
+    def apply(data):
+        *head, last = path
+        node = data
+        for key in head:
+            node = node[key]
+        del node[last]
+
+    return apply
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (_set(["robots", 0, "colour"], "red"), "x.yaml: unknown field 'robots[0].colour'"),
+        (_set(["extra"], 1), "x.yaml: unknown field 'extra'"),
+        (_drop(["name"]), "x.yaml: name: field required"),
+        (_drop(["reference"]), "x.yaml: reference: field required"),
+        (_set(["duration"], "abc"), "x.yaml: duration: expected a number (got 'abc')"),
+        (_set(["duration"], True), "x.yaml: duration: expected a number (got true)"),
+        (_set(["duration"], "10"), "x.yaml: duration: expected a number (got '10')"),
+        (_set(["gravity"], float("nan")), "x.yaml: gravity: must be a finite number"),
+        (_set(["payload", "position"], [0, float("inf"), 0]), "x.yaml: payload.position[1]: must be a finite number"),
+        (_set(["payload", "mass"], -0.01), "x.yaml: payload.mass: must be greater than 0 (got -0.01)"),
+        (_set(["robots", 1, "mass"], 0), "x.yaml: robots[1].mass: must be greater than 0 (got 0)"),
+        (_set(["robots", 1, "cable", "length"], 0), "x.yaml: robots[1].cable.length: must be greater than 0 (got 0)"),
+        (_set(["robots", 0, "cable"], {"length": 1, "direction": [0, 0, -0.5]}),
+         "x.yaml: robots[0].cable.direction: must be a unit vector (norm 0.5)"),
+        (_set(["robots", 0, "cable"], {"length": 1, "direction": [0, 0]}),
+         "x.yaml: robots[0].cable.direction: expected a list of 3 numbers (got a list of 2)"),
+        (_set(["robots", 0, "cable", "direction"], [0, 0, -1]),
+         "x.yaml: robots[0].cable: give either direction or angles, not both"),
+        (_set(["robots", 0, "cable", "angles", "from_vertical"], 90),
+         "x.yaml: robots[0].cable.angles.from_vertical: must be less than 90 (got 90)"),
+        (_set(["robots", 0, "cable", "angles", "tilt"], 3), "x.yaml: unknown field 'robots[0].cable.angles.tilt'"),
+        (_set(["robots"], []), "x.yaml: robots: at least one robot is required"),
+        (_set(["robots"], "cf1"), "x.yaml: robots: expected a list (got 'cf1')"),
+        (_set(["robots", 1, "name"], "cf1"), "x.yaml: robots[1].name: duplicate robot name 'cf1'"),
+        (_set(["robots", 1, "name"], "cf 2"), "x.yaml: robots[1].name: must contain only letters"),
+        (_set(["robots", 0, "position"], [0, 0, 1]), "x.yaml: robots[0].position: not allowed with a payload"),
+        (_drop(["robots", 1, "cable"]), "x.yaml: robots[1].cable: field required"),
+        (_drop(["payload"]), "x.yaml: robots[0].cable: not allowed without a payload"),
+        (_set(["on_collision"], "explode"), "x.yaml: on_collision: expected one of: continue, stop (got 'explode')"),
+        (_set(["controller"], {"payload_acceleration": "guess"}),
+         "x.yaml: controller.payload_acceleration: expected one of: reference, zero, estimated (got 'guess')"),
+        (_set(["controller"], {"gains": {"cable": {"kw": -1}}}),
+         "x.yaml: controller.gains.cable.kw[0]: must be at least 0 (got -1)"),
+        (_set(["controller"], {"gains": {"cable": {"kw": [1, 2]}}}),
+         "x.yaml: controller.gains.cable.kw: expected a number or a list of 3 numbers"),
+        (_set(["control_rate"], 300), "x.yaml: control_rate: the control period 1/300 s must be a whole multiple"),
+        (_set(["control_rate"], 2000), "x.yaml: control_rate: the control period 1/2000 s must be a whole multiple"),
+        (_set(["log_rate"], 1000), "x.yaml: log_rate: must not exceed control_rate 500 Hz (got 1000)"),
+        (_set(["ground"], {"height": "low"}), "x.yaml: ground.height: expected a number (got 'low')"),
+        (_set(["reference"], {"type": "spiral"}),
+         "x.yaml: reference.type: expected one of: hover, waypoints, figure8, csv (got 'spiral')"),
+        (_set(["reference"], {"position": [0, 0, 0]}), "x.yaml: reference.type: field required"),
+        (_set(["reference", "position"], [0, 0]), "x.yaml: reference.position: expected a list of 3 numbers"),
+        (_set(["reference"], {"type": "figure8", "period": 0}), "x.yaml: reference.period: must be greater than 0"),
+        (_set(["reference"], {"type": "waypoints", "waypoints": [{"time": 0, "position": [0, 0, 0]}]}),
+         "x.yaml: reference.waypoints: at least 2 waypoints are required (got 1)"),
+        (_set(["reference"], {"type": "waypoints", "waypoints": [
+            {"time": 0, "position": [0, 0, 0]}, {"time": 2, "position": [0, 0, 1]}, {"time": 2, "position": [0, 0, 0]}]}),
+         "x.yaml: reference.waypoints[2].time: must be greater than the previous waypoint's time 2 (got 2)"),
+        (_set(["reference"], {"type": "waypoints", "waypoints": [
+            {"time": 1, "position": [0, 0, 0]}, {"time": 2, "position": [0, 0, 1]}]}),
+         "x.yaml: reference.waypoints[0].time: the first waypoint must be at time 0 (got 1)"),
+        (_set(["reference"], {"type": "waypoints", "waypoints": [{"time": 0}, {"time": 1, "position": [0, 0, 0]}]}),
+         "x.yaml: reference.waypoints[0].position: field required"),
+    ],
+)
+def test_bad_specs_name_the_field(mutate, expected):
+    data = seed_dict()
+    mutate(data)
+    assert error_of(data).startswith(expected)
+
+
+@pytest.mark.parametrize(
+    "text, expected",
+    [
+        ("name: x\nrobots: [a, b\nreference: 1\n", "x.yaml: YAML syntax error at line 3, column"),
+        ("name: x\n  robots: 1\n", "x.yaml: YAML syntax error at line 2, column 9"),
+        ("- 1\n- 2\n", "x.yaml: the spec must be a mapping of fields (got a list of 2)"),
+        ("just text", "x.yaml: the spec must be a mapping of fields (got 'just text')"),
+        ("", "x.yaml: the spec is empty"),
+        ("name: x\n---\nname: y\n", "x.yaml: YAML syntax error at line 2, column 1: expected a single document"),
+        ("a: &a [*a]\n", "x.yaml: a: nested more than"),
+        ("1: x\n", "x.yaml: field names must be strings (got 1)"),
+        ("when: 2024-02-30\n", "x.yaml: invalid YAML value: day is out of range"),
+    ],
+)
+def test_bad_text(text, expected):
+    assert error_of(text=text).startswith(expected)
+
+
+def test_unreadable_files(tmp_path):
+    with pytest.raises(InputError) as info:
+        load_spec("nope.yaml")
+    assert str(info.value) == "cannot read spec file 'nope.yaml': No such file or directory"
+    with pytest.raises(InputError, match="cannot read spec file .*: Is a directory"):
+        load_spec(tmp_path)
+    binary = tmp_path / "binary.yaml"
+    binary.write_bytes(b"\xff\xfe\x00name")
+    with pytest.raises(InputError, match="binary.yaml: not UTF-8 text"):
+        load_spec(binary)
+
+
+def test_syntax_error_names_the_file(tmp_path):
+    path = tmp_path / "broken.yaml"
+    path.write_text("name: x\nrobots:\n  - name: [cf1\n")
+    with pytest.raises(InputError) as info:
+        load_spec(path)
+    assert str(info.value).startswith(f"{path}: YAML syntax error at line")
+
+
+# --- csv references ---------------------------------------------------------------------------
+
+HEADER = ",".join(CSV_COLUMNS)
+
+
+def csv_spec(tmp_path, body, file="traj.csv"):
+    (tmp_path / "traj.csv").write_text(body)
+    data = seed_dict()
+    data["reference"] = {"type": "csv", "file": file}
+    spec = tmp_path / "spec.yaml"
+    spec.write_text(yaml.safe_dump(data))
+    return spec
+
+
+def test_csv_reference_resolves_next_to_the_spec(tmp_path, monkeypatch):
+    spec = csv_spec(tmp_path, f"{HEADER}\n0,0,0,0,0,0,0,0,0,0\n0.5,1,2,3,0,0,0,0,0,0\n")
+    monkeypatch.chdir(os.path.dirname(tmp_path))
+    exp = load_spec(spec)
+    assert exp.reference.file == tmp_path / "traj.csv"
+    assert exp.reference.table().shape == (2, 10)
+    assert exp.reference.table()[1, 1:4].tolist() == [1.0, 2.0, 3.0]
+    assert parse_spec(exp.to_yaml()) == exp
+    assert with_overrides(exp, duration=1.0).reference == exp.reference
+
+
+def test_csv_columns_in_any_order(tmp_path):
+    order = list(reversed(CSV_COLUMNS))
+    body = ",".join(order) + "\n" + "0,0,0,0,0,0,0,0,0,0\n" + "0,0,0,0,0,0,3,2,1,1\n"
+    table = load_spec(csv_spec(tmp_path, body)).reference.table()
+    assert table[1, :4].tolist() == [1.0, 1.0, 2.0, 3.0]
+
+
+def test_csv_base_dir_for_parse_spec(tmp_path):
+    (tmp_path / "t.csv").write_text(f"{HEADER}\n0,0,0,0,0,0,0,0,0,0\n1,0,0,0,0,0,0,0,0,0\n")
+    text = SEED.replace("reference: {type: hover, position: [0, 0, 0]}", "reference: {type: csv, file: t.csv}")
+    assert parse_spec(text, base_dir=tmp_path).reference.file == tmp_path / "t.csv"
+    assert "reference.file: cannot read" in error_of(text=text, base_dir=tmp_path / "elsewhere")
+
+
+@pytest.mark.parametrize(
+    "body, expected",
+    [
+        ("", "traj.csv is empty"),
+        ("t,x,y,z\n0,0,0,0\n1,0,0,0\n", "traj.csv: header lacks column(s) vx, vy, vz, ax, ay, az"),
+        (f"{HEADER}\n0,0,0,0,0,0,0,0,0,0\n", "traj.csv: at least 2 data rows are required (got 1)"),
+        (f"{HEADER}\n0,0,0,0,0,0,0,0,0,0\n1,0,0,abc,0,0,0,0,0,0\n", "traj.csv line 3: z is not a number (got 'abc')"),
+        (f"{HEADER}\n0,0,0,0,0,0,0,0,0,0\n1,0,nan,0,0,0,0,0,0,0\n", "traj.csv line 3: y is not finite"),
+        (f"{HEADER}\n0,0,0,0,0,0,0,0,0,0\n1,0,0\n", "traj.csv line 3: expected 10 values (got 3)"),
+        (f"{HEADER}\n0,0,0,0,0,0,0,0,0,0\n1,0,0,0,0,0,0,0,0,0\n1,0,0,0,0,0,0,0,0,0\n",
+         "traj.csv line 4: t must be strictly increasing (1 after 1)"),
+    ],
+)
+def test_csv_problems(tmp_path, body, expected):
+    with pytest.raises(InputError) as info:
+        load_spec(csv_spec(tmp_path, body))
+    message = str(info.value)
+    assert len(message.splitlines()) == 1
+    assert message == f"{tmp_path / 'spec.yaml'}: reference.file: {expected}"
+
+
+def test_csv_missing_file(tmp_path):
+    with pytest.raises(InputError, match=r"reference.file: cannot read '.*missing.csv': No such file"):
+        load_spec(csv_spec(tmp_path, "", file="missing.csv"))
+
+
+def test_load_csv_trajectory_errors(tmp_path):
+    with pytest.raises(InputError, match="cannot read"):
+        load_csv_trajectory(tmp_path / "none.csv")
+
+
+def test_control_rate_multiple_tolerance():
+    data = seed_dict()
+    data["physics_step"] = 0.0005
+    data["control_rate"] = 400
+    assert parse_spec(yaml.safe_dump(data)).control_substeps == 5
+    data["control_rate"] = 1000.0000000001  # within 1e-9 relative
+    assert parse_spec(yaml.safe_dump(data)).control_substeps == 2
+
+
+def test_messages_are_single_line_for_multiline_input():
+    data = seed_dict()
+    data["on_collision"] = "a\nb\u2028c"
+    message = error_of(data)
+    assert message.startswith("x.yaml: on_collision: expected one of: continue, stop")
+
+
+def test_original_dict_not_modified():
+    data = seed_dict()
+    before = copy.deepcopy(data)
+    parse_spec(yaml.safe_dump(data))
+    assert data == before
+
+
+def test_docs_example_is_valid():
+    doc = (os.path.dirname(__file__) + "/../docs/spec.md")
+    text = open(doc, encoding="utf-8").read()
+    example = text.split("```yaml\n", 1)[1].split("```", 1)[0]
+    exp = parse_spec(example, source="docs/spec.md")
+    assert exp == parse_spec(SEED)
+    assert exp.robots[0].cable.direction == pytest.approx((0.0, -S35, -C35), abs=1e-15)
