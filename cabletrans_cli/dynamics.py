@@ -16,29 +16,26 @@ Robot attitude: dR/dt = R hat(Omega), J dOmega/dt = tau - Omega x J Omega.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.model import MotorForces, RobotModel
 from cabletrans_cli.vec3 import Quat, Vec
 
 
-@dataclass(frozen=True, slots=True)
-class RobotState:
+class RobotState(NamedTuple):
     position: Vec  # m, world
     velocity: Vec  # m/s, world
     attitude: Quat  # body to world, (x, y, z, w)
     body_rate: Vec  # rad/s, body frame
 
 
-@dataclass(frozen=True, slots=True)
-class PayloadState:
+class PayloadState(NamedTuple):
     position: Vec  # m
     velocity: Vec  # m/s
 
 
-@dataclass(frozen=True, slots=True)
-class State:
+class State(NamedTuple):
     """Full system state at time t. Without a payload, cables/payload are None."""
 
     t: float  # s
@@ -48,8 +45,7 @@ class State:
     cable_rates: tuple[Vec, ...] | None = None  # w_i, rad/s, perpendicular to q_i
 
 
-@dataclass(frozen=True, slots=True)
-class Forces:
+class Forces(NamedTuple):
     """What one step applied: useful for logs, tests and slack detection."""
 
     thrust: tuple[float, ...]  # N per robot, after motor clipping

@@ -6,14 +6,13 @@ own allocator and applies its own row, so the team needs no coordinator.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.vec3 import Vec
 
 
-@dataclass(frozen=True, slots=True)
-class Allocation:
+class Allocation(NamedTuple):
     mu: tuple[Vec, ...]  # N, desired force of each cable on the payload
     method: str
     status: str  # "solved", or why a fallback was used

@@ -7,7 +7,7 @@ inner loop shared by the single-robot controller below and the payload cascade.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from typing import NamedTuple
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.control.trajectory import Reference
@@ -16,21 +16,18 @@ from cabletrans_cli.model import MotorForces, RobotModel
 from cabletrans_cli.vec3 import Mat, Quat, Vec
 
 
-@dataclass(frozen=True, slots=True)
-class AttitudeGains:
+class AttitudeGains(NamedTuple):
     kr: Vec  # N m / rad
     komega: Vec  # N m s / rad
 
 
-@dataclass(frozen=True, slots=True)
-class PositionGains:
+class PositionGains(NamedTuple):
     kp: Vec  # 1/s^2 (times the mass)
     kd: Vec  # 1/s
     ki: Vec  # 1/s^3
 
 
-@dataclass(frozen=True, slots=True)
-class Command:
+class Command(NamedTuple):
     """One control tick's output for one robot."""
 
     thrust: float  # N, collective
