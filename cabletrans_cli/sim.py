@@ -15,13 +15,10 @@ from pathlib import Path
 from typing import Callable
 
 from cabletrans_cli import vec3 as v
-from cabletrans_cli.control.allocation import MinNorm
-from cabletrans_cli.control.cascade import CableGains, PayloadController
-from cabletrans_cli.control.lee import AttitudeGains, LeeController, PositionGains
+from cabletrans_cli.build import build_controllers, build_team, check_allocation_at_hover
 from cabletrans_cli.control.trajectory import make_trajectory
-from cabletrans_cli.dynamics import State, Team, is_finite
+from cabletrans_cli.dynamics import State, is_finite
 from cabletrans_cli.log import LogWriter
-from cabletrans_cli.model import RobotModel
 
 
 class Status(str, Enum):
@@ -56,6 +53,7 @@ class RunResult:
     min_distance: float  # m, closest robot-robot approach (inf for one robot)
     collisions: list[Collision] = field(default_factory=list)
     slack_events: int = 0
+    qp_failures: int = 0  # allocations that fell back (infeasible or unconverged QP)
 
     @property
     def real_time_factor(self) -> float:
@@ -73,67 +71,9 @@ class RunResult:
             "collisions": len(self.collisions),
             "first_collision_s": self.collisions[0].time if self.collisions else None,
             "cable_slack_events": self.slack_events,
+            "qp_failures": self.qp_failures,
             "log": str(self.log_path),
         }
-
-
-def robot_model(robot) -> RobotModel:
-    return RobotModel(
-        mass=robot.mass,
-        inertia=tuple(robot.inertia),
-        arm_length=robot.arm_length,
-        torque_thrust_ratio=robot.torque_thrust_ratio,
-        max_motor_force=robot.max_motor_force,
-    )
-
-
-def build_team(exp) -> tuple[Team, State]:
-    models = [robot_model(r) for r in exp.robots]
-    if exp.payload is None:
-        team = Team(models, exp.gravity)
-        return team, team.initial_state(robot_positions=[tuple(r.position) for r in exp.robots])
-    team = Team(models, exp.gravity, exp.payload.mass, [r.cable.length for r in exp.robots])
-    state = team.initial_state(
-        tuple(exp.payload.position),
-        tuple(exp.payload.velocity),
-        [tuple(r.cable.direction) for r in exp.robots],
-    )
-    return team, state
-
-
-def build_controllers(exp, team: Team) -> list:
-    """One independent controller instance per robot (no shared state between them)."""
-    gains = exp.controller.gains
-    attitude = AttitudeGains(tuple(gains.attitude.kr), tuple(gains.attitude.komega))
-    dt = 1.0 / exp.control_rate
-    if not team.has_payload:
-        position = PositionGains(tuple(gains.position.kp), tuple(gains.position.kd), tuple(gains.position.ki))
-        return [LeeController(m, position, attitude, exp.gravity, dt) for m in team.robots]
-    payload = PositionGains(tuple(gains.payload.kp), tuple(gains.payload.kd), tuple(gains.payload.ki))
-    cable = CableGains(tuple(gains.cable.kq), tuple(gains.cable.kw))
-    return [
-        PayloadController(
-            i,
-            model,
-            length,
-            team.payload_mass,
-            make_allocator(exp, len(team.robots)),
-            payload,
-            cable,
-            attitude,
-            exp.controller.payload_acceleration,
-            exp.gravity,
-            dt,
-        )
-        for i, (model, length) in enumerate(zip(team.robots, team.cable_lengths))
-    ]
-
-
-def make_allocator(exp, team_size: int):
-    allocation = getattr(exp.controller.allocation, "value", exp.controller.allocation)
-    if allocation == "min_norm":
-        return MinNorm(team_size)
-    raise NotImplementedError(f"allocation '{allocation}' is not available yet")
 
 
 def simulate(
@@ -142,11 +82,11 @@ def simulate(
     progress: Callable[[float], None] | None = None,
 ) -> RunResult:
     """Run the experiment, writing the MCAP log; always finalises the log, even on Ctrl-C."""
+    check_allocation_at_hover(exp)
     team, state = build_team(exp)
     controllers = build_controllers(exp, team)
     trajectory = make_trajectory(exp.reference)
     names = [r.name for r in exp.robots]
-    allocation_name = getattr(exp.controller.allocation, "value", exp.controller.allocation)
 
     dt = exp.physics_step
     substeps = max(1, round(1.0 / (exp.control_rate * dt)))
@@ -158,6 +98,7 @@ def simulate(
     collisions: list[Collision] = []
     slack = [False] * len(names)
     slack_events = 0
+    qp_failures = 0
     min_distance = math.inf
     sq_error, error_samples = 0.0, 0
     final_error = None
@@ -169,7 +110,7 @@ def simulate(
         robots=names,
         spec_yaml=exp.to_yaml(),
         mode="sim",
-        allocation=allocation_name,
+        allocation=exp.controller.allocation,
         implementation="python",
     ) as log:
         try:
@@ -181,6 +122,10 @@ def simulate(
                     outputs = [c.update(state.payload, state.robots, reference) for c in controllers]
                     commands = [o[0] for o in outputs]
                     tracked = state.payload.position
+                    for name, (_, allocation) in zip(names, outputs):
+                        if allocation.status != "solved":
+                            qp_failures += 1
+                            log.event(t_ns, "qp_failure", {"robot": name, "status": allocation.status})
                 else:
                     commands = [c.update(r, reference) for c, r in zip(controllers, state.robots)]
                     outputs = None
@@ -242,6 +187,7 @@ def simulate(
                 min_distance,
                 collisions,
                 slack_events,
+                qp_failures,
             )
             end_ns = round(state.t * 1e9)
             log.event(end_ns, "exit", {"status": status.name, "message": status.value})

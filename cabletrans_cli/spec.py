@@ -39,10 +39,12 @@ __all__ = [
     "Figure8Reference",
     "Gains",
     "Ground",
+    "HalfSpace",
     "HoverReference",
     "Payload",
     "PayloadGains",
     "PositionGains",
+    "QpConfig",
     "Reference",
     "Robot",
     "Waypoint",
@@ -107,6 +109,12 @@ def _number(value: Any) -> float:
     if not math.isfinite(result):
         raise _Problem(f"must be a finite number (got {_show(value)})")
     return result
+
+
+def _whole(value: Any) -> int:
+    if isinstance(value, bool) or not isinstance(value, int):
+        raise _Problem(f"expected a whole number (got {_show(value)})")
+    return value
 
 
 def _triple(value: Any) -> Any:
@@ -235,6 +243,20 @@ class Cable(_Model):
         return value
 
 
+class HalfSpace(_Model):
+    """n . mu + offset <= 0 on the robot's cable force mu (N), seed Eq. 9."""
+
+    normal: Vec3
+    offset: Num = 0.0  # N (scaled with the normal)
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, value: Vec) -> Vec:
+        if not math.sqrt(sum(c * c for c in value)) > 0.0:
+            raise _Problem("must not be the zero vector")
+        return value
+
+
 class Robot(_Model):
     name: Annotated[str, BeforeValidator(_robot_name)]
     uri: Optional[Text] = None  # e.g. radio://0/80/2M/E7E7E7E701
@@ -246,6 +268,8 @@ class Robot(_Model):
     # m; only without a payload (None with one), filled with [0, 0, 0] by Experiment
     position: Optional[Vec3] = None
     cable: Optional[Cable] = None  # required with a payload, forbidden without
+    # half-spaces on this robot's cable force, used by `allocation: qp` with `hyperplanes: given`
+    hyperplanes: tuple[HalfSpace, ...] = ()
 
 
 # ---------------------------------------------------------------------------------------------
@@ -283,12 +307,29 @@ class Gains(_Model):
     attitude: AttitudeGains = AttitudeGains()
 
 
+class QpConfig(_Model):
+    """Options of the QP allocation; the defaults give the seed's plain QP (Eq. 9)."""
+
+    # given: each robot's `hyperplanes`; auto: a separating half-space for every pair of robots
+    hyperplanes: Annotated[Literal["given", "auto"], _choice("given", "auto")] = "given"
+    # deg; how far past the bisecting plane each robot's cable must lean (auto hyperplanes).
+    # Default: asin(collision_distance / shortest cable), which keeps robots two collision
+    # distances apart.
+    safety_angle: Optional[Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)]] = None
+    smoothing: NonNegative = 0.0  # lambda of lambda |mu - mu_previous|^2, dimensionless
+    max_tension: Optional[Positive] = None  # N, per cable
+    max_weight_share: Optional[Annotated[float, BeforeValidator(_number), Field(gt=0, le=1)]] = None
+    tolerance: Positive = 1e-7  # N, solver tolerance (absolute and relative)
+    max_iterations: Annotated[int, BeforeValidator(_whole), Field(ge=1)] = 4000
+
+
 class ControllerConfig(_Model):
     allocation: Annotated[Literal["min_norm", "qp"], _choice("min_norm", "qp")] = "min_norm"
     payload_acceleration: Annotated[
         Literal["reference", "zero", "estimated"], _choice("reference", "zero", "estimated")
     ] = "reference"
     gains: Gains = Gains()
+    qp: QpConfig = QpConfig()
 
 
 # ---------------------------------------------------------------------------------------------

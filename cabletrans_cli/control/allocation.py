@@ -6,7 +6,10 @@ own allocator and applies its own row, so the team needs no coordinator.
 
 from __future__ import annotations
 
+import math
 from typing import NamedTuple
+
+import numpy as np
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.vec3 import Vec
@@ -31,3 +34,174 @@ class MinNorm:
     def allocate(self, force: Vec, robot_positions: tuple[Vec, ...], payload_position: Vec) -> Allocation:
         share = v.scale(1.0 / self.team_size, force)
         return Allocation(tuple(share for _ in range(self.team_size)), self.method, "solved")
+
+
+class HalfSpace(NamedTuple):
+    """n . mu_i + a <= 0 on one robot's cable force (seed Eq. 9)."""
+
+    normal: Vec  # N^-1 scale is free: only the direction and the ratio to the offset matter
+    offset: float = 0.0  # N
+
+
+# A polytope inside the ball |mu| <= T: |mu . d| <= b for the 3 axes and 4 diagonals d.
+# Its farthest vertex, (b, (sqrt 3 - 1) b, 0) and permutations, lies at 1.2393 b, so
+# b = T / 1.2393 keeps |mu| <= T while admitting at least 81 % of T in any direction.
+_TENSION_DIRECTIONS = tuple(
+    v.normalize(d)
+    for d in ((1, 0, 0), (0, 1, 0), (0, 0, 1), (1, 1, 1), (1, 1, -1), (1, -1, 1), (-1, 1, 1))
+)
+_TENSION_BOUND = 1.0 / math.sqrt(1.0 + (math.sqrt(3.0) - 1.0) ** 2)
+
+
+def pair_halfspaces(
+    directions: tuple[Vec, ...], force: Vec, safety_angle: float
+) -> list[tuple[int, Vec]]:
+    """Separating half-spaces for every pair of robots, from their directions seen from the payload.
+
+    For robots i and j the plane contains the payload force direction f and bisects the two
+    robots; robot i's force must lean away from j by at least safety_angle beyond that plane:
+    (m_ij + tan(safety_angle) f) . mu_i <= 0, with m_ij the unit vector from i towards j
+    perpendicular to f. Returns (robot, normal) rows, offsets zero.
+    """
+    fn = v.norm(force)
+    f = v.scale(1.0 / fn, force) if fn > 1e-9 else v.E3
+    tilt = v.scale(math.tan(safety_angle), f)
+    rows = []
+    for i in range(len(directions)):
+        for j in range(i + 1, len(directions)):
+            d = v.sub(directions[j], directions[i])
+            m = v.sub(d, v.scale(v.dot(d, f), f))
+            mn = v.norm(m)
+            if mn < 1e-9:  # robots seen in the same direction: separate them along a fixed axis
+                m = v.cross(f, (1.0, 0.0, 0.0))
+                if v.norm(m) < 1e-6:
+                    m = v.cross(f, (0.0, 1.0, 0.0))
+                mn = v.norm(m)
+            m = v.scale(1.0 / mn, m)
+            rows.append((i, v.add(m, tilt)))
+            rows.append((j, v.sub(tilt, m)))
+    return rows
+
+
+class QpAllocator:
+    """The seed's QP (Eq. 9) solved with OSQP, set up once and updated every tick:
+
+        minimise   1/2 sum |mu_i|^2 + smoothing sum |mu_i - mu_i,previous|^2
+        subject to sum_i mu_i = F_d,  n^T mu_i + a <= 0 for every half-space of robot i,
+                   |mu_i| <= max_tension (polytope), e3 . mu_i <= max_lift (weight limit).
+
+    An infeasible or unconverged solve never reaches the motors: the last feasible solution
+    is reused (else the min-norm split) and the status says so.
+    """
+
+    method = "qp"
+
+    def __init__(
+        self,
+        team_size: int,
+        halfspaces: list[list[HalfSpace]] | None = None,
+        auto_safety_angle: float | None = None,
+        smoothing: float = 0.0,
+        max_tension: float | None = None,
+        max_lift: float | None = None,
+        tolerance: float = 1e-7,
+        max_iter: int = 4000,
+    ):
+        import osqp
+        import scipy.sparse as sparse
+
+        self.n = n = team_size
+        self.halfspaces = halfspaces or [[] for _ in range(n)]
+        self.auto_angle = auto_safety_angle
+        self.smoothing = smoothing
+        self.min_norm = MinNorm(n)
+        self.last_feasible: tuple[Vec, ...] | None = None
+        self.tolerance = tolerance
+
+        # Constraint rows as (robot or None for the equality, normal, lower, upper); the auto
+        # rows' normals change every tick, their sparsity pattern does not.
+        rows: list[tuple[int | None, Vec, float, float]] = [
+            (None, axis, 0.0, 0.0) for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
+        ]
+        for i, spaces in enumerate(self.halfspaces):
+            rows += [(i, tuple(h.normal), -math.inf, -h.offset) for h in spaces]
+        self._auto_start = len(rows)
+        if auto_safety_angle is not None:
+            rows += [(i, v.E3, -math.inf, 0.0) for i, _ in pair_halfspaces(((0.0, 0.0, 1.0),) * n, v.E3, 0.0)]
+        self._auto_rows = [r[0] for r in rows[self._auto_start :]]
+        if max_tension is not None:
+            bound = max_tension * _TENSION_BOUND
+            rows += [(i, d, -bound, bound) for i in range(n) for d in _TENSION_DIRECTIONS]
+        if max_lift is not None:
+            rows += [(i, v.E3, -math.inf, max_lift) for i in range(n)]
+
+        # CSC data in a fixed order: entry (row r, column 3 i + k). The equality rows span all
+        # robots; every other row touches one robot's three columns.
+        entries = []
+        for r, (robot, normal, _, _) in enumerate(rows):
+            for i in range(n) if robot is None else (robot,):
+                entries += [(r, 3 * i + k, normal[k]) for k in range(3)]
+        r_idx = np.array([e[0] for e in entries])
+        c_idx = np.array([e[1] for e in entries])
+        values = np.array([e[2] for e in entries])
+        order = np.lexsort((r_idx, c_idx))  # CSC order: by column, then row
+        self._slot = np.empty(len(entries), dtype=int)
+        self._slot[order] = np.arange(len(entries))  # entry -> position in the CSC data
+        # Built by hand so explicit zeros stay: the pattern must not change between ticks.
+        indptr = np.searchsorted(c_idx[order], np.arange(3 * n + 1))
+        A = sparse.csc_matrix((values[order], r_idx[order], indptr), shape=(len(rows), 3 * n))
+        self._A = A
+        self._Ax = A.data  # the auto rows write into this array, shared with A
+        self._lower = np.array([r[2] for r in rows])
+        self._upper = np.array([r[3] for r in rows])
+        self._auto_first_entry = 3 * n * 3 + 3 * sum(len(s) for s in self.halfspaces)
+        P = sparse.identity(3 * n, format="csc") * (1.0 + 2.0 * smoothing)
+        self._solver = osqp.OSQP()
+        self._solver.setup(
+            P,
+            np.zeros(3 * n),
+            A,
+            self._lower,
+            self._upper,
+            verbose=False,
+            eps_abs=tolerance,
+            eps_rel=tolerance,
+            max_iter=max_iter,
+            polishing=True,
+            warm_starting=True,
+        )
+
+    def allocate(self, force: Vec, robot_positions: tuple[Vec, ...], payload_position: Vec) -> Allocation:
+        lower, upper = self._lower, self._upper
+        lower[:3] = force
+        upper[:3] = force
+        update = {"l": lower, "u": upper}
+        if self.auto_angle is not None:
+            directions = tuple(v.normalize(v.sub(p, payload_position)) for p in robot_positions)
+            k = self._auto_first_entry
+            for _, normal in pair_halfspaces(directions, force, self.auto_angle):
+                self._Ax[self._slot[k : k + 3]] = normal
+                k += 3
+            update["Ax"] = self._Ax
+        if self.smoothing > 0.0 and self.last_feasible is not None:
+            update["q"] = -2.0 * self.smoothing * np.array(self.last_feasible).ravel()
+        self._solver.update(**update)
+        result = self._solver.solve()
+        info = result.info
+        x = result.x
+        status = info.status
+        if info.status_val in (1, 2) and x is not None and np.all(np.isfinite(x)):
+            violation = self.violation(x)
+            if violation <= 1e-6:
+                mu = tuple(tuple(x[3 * i : 3 * i + 3].tolist()) for i in range(self.n))
+                self.last_feasible = mu
+                return Allocation(mu, self.method, "solved", info.iter, info.solve_time * 1e6)
+            status = f"violates constraints by {violation:.2g} N"
+        fallback = "last feasible" if self.last_feasible is not None else "min_norm"
+        mu = self.last_feasible or self.min_norm.allocate(force, robot_positions, payload_position).mu
+        return Allocation(mu, self.method, f"{status}; using {fallback}", info.iter, info.solve_time * 1e6)
+
+    def violation(self, x: np.ndarray) -> float:
+        """Largest constraint violation of x (N): equality residual or inequality excess."""
+        ax = self._A @ x
+        return float(max(np.maximum(ax - self._upper, self._lower - ax).max(), 0.0))
