@@ -95,8 +95,11 @@ def build_controllers(exp, team: Team) -> list:
     ]
 
 
-def check_allocation_at_hover(exp) -> None:
-    """Reject a QP spec whose constraints cannot hold even while hovering at the start."""
+def check_allocation_at_hover(exp, source: str = "spec") -> None:
+    """Reject a QP spec whose constraints cannot hold even while hovering at the start.
+
+    source names the spec file in the message.
+    """
     if exp.payload is None or exp.controller.allocation != "qp":
         return
     n = len(exp.robots)
@@ -104,12 +107,12 @@ def check_allocation_at_hover(exp) -> None:
     qp = exp.controller.qp
     if qp.max_weight_share is not None and qp.max_weight_share * n < 1.0:
         raise InputError(
-            f"controller.qp.max_weight_share: {n} robots with at most {qp.max_weight_share:g} of the "
+            f"{source}: controller.qp.max_weight_share: {n} robots with at most {qp.max_weight_share:g} of the "
             f"payload weight each cannot carry the payload (need a share of at least {1.0 / n:.3g})"
         )
     if qp.max_tension is not None and qp.max_tension * n < weight:
         raise InputError(
-            f"controller.qp.max_tension: {n} cables of at most {qp.max_tension:g} N cannot hold "
+            f"{source}: controller.qp.max_tension: {n} cables of at most {qp.max_tension:g} N cannot hold "
             f"the payload's weight of {weight:.4g} N"
         )
     team, state = build_team(exp)
@@ -119,6 +122,6 @@ def check_allocation_at_hover(exp) -> None:
     if allocation.status != "solved":
         what = "the automatic hyperplanes" if qp.hyperplanes == "auto" else "the robots' hyperplanes"
         raise InputError(
-            f"controller.qp: {what} and force limits leave no way to hold the payload at hover "
+            f"{source}: controller.qp: {what} and force limits leave no way to hold the payload at hover "
             f"from the initial formation (solver: {allocation.status.split(';')[0]})"
         )

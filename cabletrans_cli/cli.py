@@ -11,6 +11,7 @@ from typing import Annotated, Optional
 
 import typer
 from rich.console import Console
+from rich.markup import escape
 from rich.progress import BarColumn, Progress, TextColumn, TimeRemainingColumn
 from rich.table import Table
 
@@ -39,7 +40,8 @@ def main(debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on
 
 
 def _fail(message: str, code: int) -> None:
-    err.print(f"[bold red]error:[/] {message}", highlight=False)
+    # escape: paths and names are user text, not markup; soft_wrap: the sentence stays on one line
+    err.print(f"[bold red]error:[/] {escape(message)}", highlight=False, soft_wrap=True)
     raise typer.Exit(code)
 
 
@@ -64,14 +66,17 @@ def validate(spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML)."
     """Check an experiment spec and print what it describes."""
 
     def run():
+        from cabletrans_cli.build import check_allocation_at_hover
         from cabletrans_cli.spec import load_spec
 
         exp = load_spec(spec)
+        check_allocation_at_hover(exp, str(spec))
         payload = "no payload" if exp.payload is None else f"payload {exp.payload.mass * 1000:g} g"
         out.print(
-            f"[green]ok[/] {spec}: '{exp.name}', {len(exp.robots)} robot(s), {payload}, "
+            f"[green]ok[/] {escape(str(spec))}: '{escape(exp.name)}', {len(exp.robots)} robot(s), {payload}, "
             f"{exp.duration:g} s, reference {exp.reference.type}, allocation {exp.controller.allocation}",
             highlight=False,
+            soft_wrap=True,
         )
 
     _guard(run)
@@ -93,12 +98,14 @@ def sim(
     """Simulate an experiment (software in the loop) and write its MCAP log."""
 
     def run():
+        from cabletrans_cli.build import check_allocation_at_hover
         from cabletrans_cli.sim import simulate
         from cabletrans_cli.spec import load_spec, with_overrides
 
         exp = with_overrides(
             load_spec(spec), duration=duration, allocation=allocation.value if allocation else None
         )
+        check_allocation_at_hover(exp, str(spec))
         log_path = out_path or Path("logs") / f"{exp.name}-{datetime.now():%Y%m%d-%H%M%S}.mcap"
         result = simulate(exp, log_path, progress=_progress_bar(exp.duration))
         _print_summary(exp, result)
@@ -165,8 +172,10 @@ def _print_summary(exp, result) -> None:
         f"{result.wall_time:.2f} s for {result.sim_time:.2f} s simulated "
         f"(real-time factor {result.real_time_factor:.1f}x)",
     )
-    table.add_row("log", str(result.log_path))
     out.print(table)
+    # outside the table, which would crop a long path to the terminal width
+    label_width = max(len(str(label)) for label in table.columns[0].cells) + 2
+    out.print(f"{'log':<{label_width}}{result.log_path}", highlight=False, soft_wrap=True, markup=False)
 
 
 if __name__ == "__main__":

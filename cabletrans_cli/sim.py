@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Callable
 
 from cabletrans_cli import vec3 as v
-from cabletrans_cli.build import build_controllers, build_team, check_allocation_at_hover
+from cabletrans_cli.build import build_controllers, build_team
 from cabletrans_cli.control.trajectory import make_trajectory
 from cabletrans_cli.dynamics import State, is_finite
 from cabletrans_cli.log import LogWriter
@@ -82,7 +82,6 @@ def simulate(
     progress: Callable[[float], None] | None = None,
 ) -> RunResult:
     """Run the experiment, writing the MCAP log; always finalises the log, even on Ctrl-C."""
-    check_allocation_at_hover(exp)
     team, state = build_team(exp)
     controllers = build_controllers(exp, team)
     trajectory = make_trajectory(exp.reference)

@@ -279,8 +279,8 @@ class Robot(_Model):
 class PayloadGains(_Model):
     # Stiffer in z: with the reference acceleration in u_par, the robots' masses join the
     # payload's vertical inertia, so the vertical loop sees only m0 / (m0 + sum m_i cos^2) of it.
-    kp: Gain3 = (6.0, 6.0, 40.0)  # 1/s^2 (times payload mass)
-    kd: Gain3 = (5.0, 5.0, 25.0)  # 1/s
+    kp: Gain3 = (10.0, 10.0, 40.0)  # 1/s^2 (times payload mass)
+    kd: Gain3 = (7.0, 7.0, 25.0)  # 1/s
     ki: Gain3 = _ZERO  # 1/s^3
 
 

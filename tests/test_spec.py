@@ -69,7 +69,7 @@ def test_seed_values_and_defaults(tmp_path):
     assert exp.controller.allocation == "min_norm"
     assert exp.controller.payload_acceleration == "reference"
     gains = exp.controller.gains
-    assert gains.payload.kp == (6.0, 6.0, 40.0) and gains.payload.kd == (5.0, 5.0, 25.0)
+    assert gains.payload.kp == (10.0, 10.0, 40.0) and gains.payload.kd == (7.0, 7.0, 25.0)
     assert gains.payload.ki == (0.0, 0.0, 0.0)
     assert gains.cable.kq == (20.0, 20.0, 20.0) and gains.cable.kw == (10.0, 10.0, 10.0)
     assert gains.position.kp == (7.0, 7.0, 7.0) and gains.position.kd == (4.0, 4.0, 4.0)

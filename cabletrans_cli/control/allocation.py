@@ -150,8 +150,8 @@ class QpAllocator:
         # Built by hand so explicit zeros stay: the pattern must not change between ticks.
         indptr = np.searchsorted(c_idx[order], np.arange(3 * n + 1))
         A = sparse.csc_matrix((values[order], r_idx[order], indptr), shape=(len(rows), 3 * n))
-        self._A = A
-        self._Ax = A.data  # the auto rows write into this array, shared with A
+        self._Ax = A.data  # CSC values handed to OSQP; the auto rows rewrite theirs
+        self._dense = A.toarray()  # the same rows, dense: cheap to check a solution against
         self._lower = np.array([r[2] for r in rows])
         self._upper = np.array([r[3] for r in rows])
         self._auto_first_entry = 3 * n * 3 + 3 * sum(len(s) for s in self.halfspaces)
@@ -179,8 +179,9 @@ class QpAllocator:
         if self.auto_angle is not None:
             directions = tuple(v.normalize(v.sub(p, payload_position)) for p in robot_positions)
             k = self._auto_first_entry
-            for _, normal in pair_halfspaces(directions, force, self.auto_angle):
+            for row, (i, normal) in enumerate(pair_halfspaces(directions, force, self.auto_angle), self._auto_start):
                 self._Ax[self._slot[k : k + 3]] = normal
+                self._dense[row, 3 * i : 3 * i + 3] = normal
                 k += 3
             update["Ax"] = self._Ax
         if self.smoothing > 0.0 and self.last_feasible is not None:
@@ -203,5 +204,5 @@ class QpAllocator:
 
     def violation(self, x: np.ndarray) -> float:
         """Largest constraint violation of x (N): equality residual or inequality excess."""
-        ax = self._A @ x
+        ax = self._dense @ x
         return float(max(np.maximum(ax - self._upper, self._lower - ax).max(), 0.0))
