@@ -86,7 +86,7 @@ def validate(spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML)."
 def sim(
     spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML).")],
     out_path: Annotated[
-        Optional[Path], typer.Option("--out", help="MCAP log to write [default: logs/NAME-TIME.mcap].")
+        Optional[Path], typer.Option("--out", help="MCAP log to write [default: logs/NAME-ALLOCATION-TIME.mcap].")
     ] = None,
     duration: Annotated[
         Optional[float], typer.Option("--duration", help="Override the spec's duration (s).", min=0.0)
@@ -106,12 +106,22 @@ def sim(
             load_spec(spec), duration=duration, allocation=allocation.value if allocation else None
         )
         check_allocation_at_hover(exp, str(spec))
-        log_path = out_path or Path("logs") / f"{exp.name}-{datetime.now():%Y%m%d-%H%M%S}.mcap"
+        log_path = out_path or default_log_path(exp)
         result = simulate(exp, log_path, progress=_progress_bar(exp.duration))
         _print_summary(exp, result)
         raise typer.Exit(result.status.exit_code)
 
     _guard(run)
+
+
+def default_log_path(exp) -> Path:
+    """logs/NAME-ALLOCATION-TIME.mcap, never an existing file (runs may start in one second)."""
+    stem = f"{exp.name}-{exp.controller.allocation}-{datetime.now():%Y%m%d-%H%M%S}"
+    path, k = Path("logs") / f"{stem}.mcap", 1
+    while path.exists():
+        k += 1
+        path = Path("logs") / f"{stem}-{k}.mcap"
+    return path
 
 
 def _progress_bar(duration: float):

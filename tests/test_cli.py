@@ -239,9 +239,15 @@ def test_sim_without_out_writes_under_logs_in_the_cwd(tmp_path):
     assert done.returncode == 0, done.stderr
     written = list((tmp_path / "logs").iterdir())
     assert len(written) == 1
-    assert re.fullmatch(r"paper_hover_baseline-\d{8}-\d{6}\.mcap", written[0].name)
+    assert re.fullmatch(r"paper_hover_baseline-min_norm-\d{8}-\d{6}\.mcap", written[0].name)
     assert summary_line(done.stdout, "log").split(None, 1)[1] == f"logs/{written[0].name}"
     assert read_log(written[0]).truncated is False
+
+
+def test_runs_in_the_same_second_never_overwrite_each_other(tmp_path):
+    for _ in range(2):
+        assert cabletrans("sim", BASELINE, "--duration", 0.05, cwd=tmp_path).returncode == 0
+    assert len(list((tmp_path / "logs").iterdir())) == 2
 
 
 def test_duration_override(tmp_path):

@@ -75,3 +75,76 @@ def test_single_crazyflie_tracks_a_one_metre_step(tmp_path):
     assert error[0] == pytest.approx(1.0)
     assert error[t >= 2.0].max() < 0.05
     assert error[t >= 4.0].max() < 0.01
+
+
+SEED_NORMALS = {"cf1": np.array([0.0194, -0.1091, 0.04]), "cf2": np.array([-0.0194, 0.1091, 0.04])}
+
+
+@pytest.fixture(scope="module")
+def seed_qp(tmp_path_factory):
+    exp = load_spec(EXPERIMENTS / "paper_hover_qp.yaml")
+    path = tmp_path_factory.mktemp("runs") / "qp.mcap"
+    return exp, simulate(exp, path), read_log(path)
+
+
+def test_qp_hover_holds_the_payload_and_keeps_the_robots_apart(seed_qp):
+    exp, result, log = seed_qp
+    assert result.status is Status.completed and not result.collisions
+    t, p0 = series(log, "/payload/state", "position")
+    assert np.linalg.norm(p0[t >= 5.0], axis=1).max() < 0.01
+    _, p1 = series(log, "/robots/cf1/state", "position")
+    _, p2 = series(log, "/robots/cf2/state", "position")
+    assert np.linalg.norm(p1 - p2, axis=1).min() > exp.collision_distance
+    assert result.min_distance > exp.collision_distance
+    # the seed's final formation: opposite sides, cables ~20 deg, robots ~0.68 m apart,
+    # robot 1 near [-0.06, 0.33, 0.94] relative to the payload
+    for p in (p1, p2):
+        cable = p[-1] - p0[-1]
+        assert math.degrees(math.acos(cable[2] / np.linalg.norm(cable))) == pytest.approx(20.0, abs=1.0)
+    assert p1[-1][1] > 0.3 and p2[-1][1] < -0.3
+    assert np.linalg.norm(p1[-1] - p2[-1]) == pytest.approx(0.68, abs=0.02)
+    assert p1[-1] - p0[-1] == pytest.approx([-0.06, 0.33, 0.94], abs=0.01)
+
+
+def test_qp_hover_respects_the_hyperplanes_in_every_logged_allocation(seed_qp):
+    exp, result, log = seed_qp
+    assert result.qp_failures == 0
+    for robot in exp.robots:
+        allocations = [m for _, m in log.messages(f"/robots/{robot.name}/allocation")]
+        assert allocations and all(a["method"] == "qp" and a["status"] == "solved" for a in allocations)
+        for a in allocations:
+            mu = np.array(a["mu"])
+            for k, name in enumerate(("cf1", "cf2")):
+                assert SEED_NORMALS[name] @ mu[k] <= 1e-6
+        # the robot applies its own row of the team solution
+        commands = [m["mu_desired"] for _, m in log.messages(f"/robots/{robot.name}/command")]
+        own = exp.robots.index(robot)
+        assert np.allclose(commands, [a["mu"][own] for a in allocations])
+
+
+def test_min_norm_flag_on_the_qp_spec_reproduces_the_baseline_collision(tmp_path):
+    from cabletrans_cli.spec import with_overrides
+
+    exp = with_overrides(load_spec(EXPERIMENTS / "paper_hover_qp.yaml"), allocation="min-norm")
+    result = simulate(exp, tmp_path / "flag.mcap")
+    assert result.collisions and result.min_distance < exp.collision_distance
+    assert read_log(tmp_path / "flag.mcap").metadata["allocation"] == "min_norm"
+
+
+def test_three_robots_fly_a_figure8_apart_with_automatic_hyperplanes(tmp_path):
+    exp = load_spec(EXPERIMENTS / "three_cf_figure8_qp.yaml")
+    result = simulate(exp, tmp_path / "f8.mcap")
+    assert result.status is Status.completed and result.qp_failures == 0
+    log = read_log(tmp_path / "f8.mcap")
+    positions = [series(log, f"/robots/{r.name}/state", "position")[1] for r in exp.robots]
+    for i in range(3):
+        for j in range(i + 1, 3):
+            assert np.linalg.norm(positions[i] - positions[j], axis=1).min() > exp.collision_distance
+    t, p0 = series(log, "/payload/state", "position")
+    _, ref = series(log, "/payload/reference", "position")
+    error = np.linalg.norm(p0 - ref[: len(p0)], axis=1)
+    assert np.ptp(ref[:, 0]) > 1.0  # the reference really moves
+    assert result.rms_error == pytest.approx(math.sqrt(np.mean(error**2)), rel=0.05)
+    assert result.rms_error < 0.05
+    summary = log.messages("/summary")[0][1]
+    assert summary["rms_error_m"] == pytest.approx(result.rms_error)

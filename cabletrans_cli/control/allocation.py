@@ -187,7 +187,7 @@ class QpAllocator:
         if self.smoothing > 0.0 and self.last_feasible is not None:
             update["q"] = -2.0 * self.smoothing * np.array(self.last_feasible).ravel()
         self._solver.update(**update)
-        result = self._solver.solve()
+        result = self._solver.solve(raise_error=False)
         info = result.info
         x = result.x
         status = info.status
