@@ -41,7 +41,8 @@ def build_team(exp) -> tuple[Team, State]:
 
 
 def safety_angle(exp) -> float:
-    """rad; the spec's, or the angle that keeps robots two collision distances apart."""
+    """rad; the spec's, or asin(collision distance / shortest cable): the automatic half-spaces
+    then keep a pair 2 collision distances * cos(tilt) apart (tilt: cable from the payload force)."""
     qp = exp.controller.qp
     if qp.safety_angle is not None:
         return math.radians(qp.safety_angle)

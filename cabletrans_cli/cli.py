@@ -175,6 +175,9 @@ def _print_summary(exp, result) -> None:
             )
         else:
             table.add_row("collisions", "0")
+    if exp.controller.allocation == "qp":
+        colour = "red" if result.qp_failures else "green"
+        table.add_row("QP fallbacks", f"[{colour}]{result.qp_failures}[/] (infeasible or unconverged solves)")
     if result.slack_events:
         table.add_row("cable slack events", f"[yellow]{result.slack_events}[/]")
     table.add_row(

@@ -268,7 +268,8 @@ class Robot(_Model):
     # m; only without a payload (None with one), filled with [0, 0, 0] by Experiment
     position: Optional[Vec3] = None
     cable: Optional[Cable] = None  # required with a payload, forbidden without
-    # half-spaces on this robot's cable force, used by `allocation: qp` with `hyperplanes: given`
+    # half-spaces on this robot's cable force, used by `allocation: qp` (with either setting
+    # of controller.qp.hyperplanes)
     hyperplanes: tuple[HalfSpace, ...] = ()
 
 
@@ -310,11 +311,13 @@ class Gains(_Model):
 class QpConfig(_Model):
     """Options of the QP allocation; the defaults give the seed's plain QP (Eq. 9)."""
 
-    # given: each robot's `hyperplanes`; auto: a separating half-space for every pair of robots
+    # given: only each robot's `hyperplanes`; auto: those plus a separating half-space for
+    # every pair of robots, recomputed each tick
     hyperplanes: Annotated[Literal["given", "auto"], _choice("given", "auto")] = "given"
-    # deg; how far past the bisecting plane each robot's cable must lean (auto hyperplanes).
-    # Default: asin(collision_distance / shortest cable), which keeps robots two collision
-    # distances apart.
+    # deg; how far past the bisecting plane each robot's cable must lean (auto hyperplanes),
+    # measured in the plane of the payload force and the pair. Default:
+    # asin(collision_distance / shortest cable): pairs stay 2 collision distances * cos(tilt)
+    # apart, tilt being the cables' angle from the payload force.
     safety_angle: Optional[Annotated[float, BeforeValidator(_number), Field(gt=0, lt=90)]] = None
     smoothing: NonNegative = 0.0  # lambda of lambda |mu - mu_previous|^2, dimensionless
     max_tension: Optional[Positive] = None  # N, per cable

@@ -393,3 +393,84 @@ def test_docs_example_is_valid():
     exp = parse_spec(example, source="docs/spec.md")
     assert exp == parse_spec(SEED)
     assert exp.robots[0].cable.direction == pytest.approx((0.0, -S35, -C35), abs=1e-15)
+
+
+# ---------------------------------------------------------------------------------------------
+# QP allocation: robots' half-spaces and the controller.qp block
+
+
+def qp_dict():
+    data = seed_dict()
+    data["robots"][0]["hyperplanes"] = [{"normal": [0.0194, -0.1091, 0.04], "offset": 0.0}]
+    data["robots"][1]["hyperplanes"] = [{"normal": [-0.0194, 0.1091, 0.04]}, {"normal": [0, 0, -1], "offset": 0.01}]
+    data["controller"] = {"allocation": "qp", "qp": {"hyperplanes": "given"}}
+    return data
+
+
+def test_robot_hyperplanes_and_qp_defaults():
+    exp = parse_spec(yaml.safe_dump(qp_dict()))
+    (h1,), (h2, h3) = (r.hyperplanes for r in exp.robots)
+    assert h1.normal == (0.0194, -0.1091, 0.04) and h1.offset == 0.0
+    assert h2.normal == (-0.0194, 0.1091, 0.04) and h2.offset == 0.0  # offset defaults to 0
+    assert h3.normal == (0.0, 0.0, -1.0) and h3.offset == 0.01
+    assert all(isinstance(c, float) for c in h3.normal)
+    qp = exp.controller.qp
+    assert (qp.hyperplanes, qp.safety_angle, qp.smoothing) == ("given", None, 0.0)
+    assert (qp.max_tension, qp.max_weight_share, qp.tolerance, qp.max_iterations) == (None, None, 1e-7, 4000)
+    # no hyperplanes by default, and the round trip keeps them
+    assert parse_spec(SEED).robots[0].hyperplanes == ()
+    assert parse_spec(exp.to_yaml()) == exp
+
+
+def test_qp_options_load():
+    data = qp_dict()
+    data["controller"]["qp"] = {"hyperplanes": "auto", "safety_angle": 15, "smoothing": 0.5, "max_tension": 0.2,
+                                "max_weight_share": 1, "tolerance": 1e-6, "max_iterations": 100}
+    exp = parse_spec(yaml.safe_dump(data))
+    qp = exp.controller.qp
+    assert (qp.hyperplanes, qp.safety_angle, qp.smoothing, qp.max_tension) == ("auto", 15.0, 0.5, 0.2)
+    assert (qp.max_weight_share, qp.tolerance, qp.max_iterations) == (1.0, 1e-6, 100)
+    assert parse_spec(exp.to_yaml()) == exp
+
+
+def _qp(field, value):
+    return _set(["controller", "qp", field], value)
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (_set(["robots", 0, "hyperplanes", 0, "normal"], [0, 0, 0]),
+         "x.yaml: robots[0].hyperplanes[0].normal: must not be the zero vector"),
+        (_set(["robots", 1, "hyperplanes", 1, "normal"], [0, 1]),
+         "x.yaml: robots[1].hyperplanes[1].normal: expected a list of 3 numbers (got a list of 2)"),
+        (_set(["robots", 0, "hyperplanes", 0, "normal"], [0, "up", 1]),
+         "x.yaml: robots[0].hyperplanes[0].normal[1]: expected a number (got 'up')"),
+        (_set(["robots", 0, "hyperplanes", 0, "offst"], 1),
+         "x.yaml: unknown field 'robots[0].hyperplanes[0].offst'"),
+        (_set(["robots", 0, "hyperplanes", 0, "offset"], float("inf")),
+         "x.yaml: robots[0].hyperplanes[0].offset: must be a finite number"),
+        (_drop(["robots", 0, "hyperplanes", 0, "normal"]),
+         "x.yaml: robots[0].hyperplanes[0].normal: field required"),
+        (_set(["robots", 0, "hyperplanes"], {"normal": [0, 1, 0]}),
+         "x.yaml: robots[0].hyperplanes: expected a list (got a mapping)"),
+        (_qp("hyperplanes", "manual"),
+         "x.yaml: controller.qp.hyperplanes: expected one of: given, auto (got 'manual')"),
+        (_qp("safety_angle", 0), "x.yaml: controller.qp.safety_angle: must be greater than 0 (got 0)"),
+        (_qp("safety_angle", 90), "x.yaml: controller.qp.safety_angle: must be less than 90 (got 90)"),
+        (_qp("safety_angle", "10"), "x.yaml: controller.qp.safety_angle: expected a number (got '10')"),
+        (_qp("smoothing", -0.1), "x.yaml: controller.qp.smoothing: must be at least 0 (got -0.1)"),
+        (_qp("max_tension", 0), "x.yaml: controller.qp.max_tension: must be greater than 0 (got 0)"),
+        (_qp("max_weight_share", 1.5), "x.yaml: controller.qp.max_weight_share: must be at most 1 (got 1.5)"),
+        (_qp("max_weight_share", 0), "x.yaml: controller.qp.max_weight_share: must be greater than 0 (got 0)"),
+        (_qp("tolerance", 0), "x.yaml: controller.qp.tolerance: must be greater than 0 (got 0)"),
+        (_qp("max_iterations", True), "x.yaml: controller.qp.max_iterations: expected a whole number (got true)"),
+        (_qp("max_iterations", 2.5), "x.yaml: controller.qp.max_iterations: expected a whole number (got 2.5)"),
+        (_qp("max_iterations", 0), "x.yaml: controller.qp.max_iterations: must be at least 1 (got 0)"),
+        (_qp("warm", True), "x.yaml: unknown field 'controller.qp.warm'"),
+    ],
+)
+def test_bad_qp_specs_name_the_field(mutate, expected):
+    data = qp_dict()
+    mutate(data)
+    assert error_of(data).startswith(expected)
