@@ -70,6 +70,8 @@ def make_allocator(exp):
 
 def build_controllers(exp, team: Team) -> list:
     """One independent controller instance per robot (no state shared between them)."""
+    if exp.controller.implementation == "firmware":
+        return build_firmware_controllers(exp, team)
     gains = exp.controller.gains
     attitude = AttitudeGains(tuple(gains.attitude.kr), tuple(gains.attitude.komega))
     dt = 1.0 / exp.control_rate
@@ -93,6 +95,18 @@ def build_controllers(exp, team: Team) -> list:
             dt,
         )
         for i, (model, length) in enumerate(zip(team.robots, team.cable_lengths))
+    ]
+
+
+def build_firmware_controllers(exp, team: Team) -> list:
+    """The C controller for every robot, each with its own parameter and state structs."""
+    from cabletrans_cli import firmware
+
+    if not team.has_payload:
+        return [firmware.FirmwareLeeController(firmware.parameters(exp, i, False)) for i in range(len(exp.robots))]
+    return [
+        firmware.FirmwarePayloadController(firmware.parameters(exp, i, True), exp.controller.allocation)
+        for i in range(len(exp.robots))
     ]
 
 

@@ -33,6 +33,11 @@ class AllocationChoice(str, Enum):
     qp = "qp"
 
 
+class ImplementationChoice(str, Enum):
+    python = "python"
+    firmware = "firmware"
+
+
 @app.callback()
 def main(debug: Annotated[bool, typer.Option("--debug", help="Show tracebacks on errors.")] = False):
     global _debug
@@ -94,6 +99,10 @@ def sim(
     allocation: Annotated[
         Optional[AllocationChoice], typer.Option("--allocation", help="Override the cable-force allocation.")
     ] = None,
+    implementation: Annotated[
+        Optional[ImplementationChoice],
+        typer.Option("--implementation", help="Run the Python controller or the C firmware's."),
+    ] = None,
 ):
     """Simulate an experiment (software in the loop) and write its MCAP log."""
 
@@ -103,7 +112,10 @@ def sim(
         from cabletrans_cli.spec import load_spec, with_overrides
 
         exp = with_overrides(
-            load_spec(spec), duration=duration, allocation=allocation.value if allocation else None
+            load_spec(spec),
+            duration=duration,
+            allocation=allocation.value if allocation else None,
+            implementation=implementation.value if implementation else None,
         )
         check_allocation_at_hover(exp, str(spec))
         log_path = out_path or default_log_path(exp)

@@ -110,7 +110,7 @@ def simulate(
         spec_yaml=exp.to_yaml(),
         mode="sim",
         allocation=exp.controller.allocation,
-        implementation="python",
+        implementation=exp.controller.implementation,
     ) as log:
         try:
             for tick in range(ticks):

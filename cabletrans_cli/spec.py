@@ -327,6 +327,9 @@ class QpConfig(_Model):
 
 
 class ControllerConfig(_Model):
+    # python: the reference controller in cabletrans_cli.control; firmware: the C code in
+    # firmware/ (float32, what the Crazyflie runs), called through its Python bindings
+    implementation: Annotated[Literal["python", "firmware"], _choice("python", "firmware")] = "python"
     allocation: Annotated[Literal["min_norm", "qp"], _choice("min_norm", "qp")] = "min_norm"
     payload_acceleration: Annotated[
         Literal["reference", "zero", "estimated"], _choice("reference", "zero", "estimated")
@@ -773,7 +776,10 @@ def load_spec(path: str | os.PathLike) -> Experiment:
 
 
 def with_overrides(
-    exp: Experiment, duration: float | None = None, allocation: str | None = None
+    exp: Experiment,
+    duration: float | None = None,
+    allocation: str | None = None,
+    implementation: str | None = None,
 ) -> Experiment:
     """A re-validated copy of `exp` with command-line overrides applied."""
     data = exp.model_dump(mode="json")
@@ -781,4 +787,6 @@ def with_overrides(
         data["duration"] = duration
     if allocation is not None:
         data["controller"]["allocation"] = allocation
+    if implementation is not None:
+        data["controller"]["implementation"] = implementation
     return _validate(data, "override", {})

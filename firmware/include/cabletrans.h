@@ -1,0 +1,144 @@
+/*
+ * cabletrans firmware: the payload-transport controller of one Crazyflie.
+ *
+ * C99, float32 only, no dynamic memory. One call per control tick turns the measured states
+ * (own state, the payload, the team's positions) and the payload reference into thrust,
+ * torques, motor forces and the desired cable force. The same code runs on the STM32F405
+ * and, through Python bindings, inside the simulator.
+ *
+ * Conventions (docs/physics.md): world z up, gravity (0, 0, -g); quaternions (x, y, z, w),
+ * body to world; mu_i is the force of cable i on the payload; a half-space on robot i's cable
+ * force is normal . mu_i + offset <= 0.
+ */
+#ifndef CABLETRANS_H
+#define CABLETRANS_H
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+#define CT_MAX_ROBOTS 10          /* team size limit */
+#define CT_MAX_HALFSPACES 4       /* given half-spaces per robot */
+/* QP rows: given, automatic pairs (2 per pair), tension polytope (14 per robot), lift (1 per robot) */
+#define CT_QP_MAX_ROWS (CT_MAX_ROBOTS * CT_MAX_HALFSPACES + CT_MAX_ROBOTS * (CT_MAX_ROBOTS - 1) + 15 * CT_MAX_ROBOTS)
+/* an active set never needs more rows than the free dimensions: 3 per robot minus the 3 equalities */
+#define CT_QP_MAX_ACTIVE (3 * CT_MAX_ROBOTS - 3)
+
+typedef struct { float x, y, z; } ct_vec3;
+typedef struct { float x, y, z, w; } ct_quat;
+
+typedef struct {
+  ct_vec3 normal;
+  float offset; /* N */
+} ct_halfspace;
+
+enum ct_allocation { CT_ALLOC_MIN_NORM = 0, CT_ALLOC_QP = 1 };
+enum ct_acceleration { CT_ACC_REFERENCE = 0, CT_ACC_ZERO = 1, CT_ACC_ESTIMATED = 2 };
+enum ct_qp_status { CT_QP_SOLVED = 0, CT_QP_INFEASIBLE = 1, CT_QP_MAX_ITER = 2, CT_QP_BAD_INPUT = 3 };
+
+/* Everything that is set once before flight (parameters on board). */
+typedef struct {
+  /* this robot */
+  float mass;                /* kg */
+  ct_vec3 inertia;           /* kg m^2, diagonal */
+  float arm_length;          /* m */
+  float torque_thrust_ratio; /* m */
+  float max_motor_force;     /* N per motor */
+  float gravity;             /* m/s^2, magnitude */
+  float dt;                  /* s, control period */
+  ct_vec3 kr, komega;        /* attitude gains: N m/rad, N m s/rad */
+  ct_vec3 kp, kd, ki;        /* single-robot position gains: 1/s^2, 1/s, 1/s^3 */
+
+  /* the team and the payload */
+  int team_size;
+  int index;                 /* this robot's row in the team */
+  float payload_mass;        /* kg */
+  float cable_length;        /* m, this robot's cable */
+  ct_vec3 payload_kp, payload_kd, payload_ki;
+  ct_vec3 kq, kw;            /* cable gains: 1/s^2, 1/s */
+  int acceleration;          /* enum ct_acceleration */
+  int allocation;            /* enum ct_allocation */
+
+  /* QP allocation */
+  int halfspace_count[CT_MAX_ROBOTS];
+  ct_halfspace halfspaces[CT_MAX_ROBOTS][CT_MAX_HALFSPACES];
+  int auto_halfspaces;       /* nonzero: a separating half-space per pair, every tick */
+  float safety_angle;        /* rad */
+  float smoothing;           /* lambda of lambda |mu - mu_prev|^2 */
+  float max_tension;         /* N, <= 0: none */
+  float max_lift;            /* N, vertical force per cable, <= 0: none */
+  float qp_tolerance;        /* N */
+  int qp_max_iterations;
+} ct_params;
+
+/* What the robot measures and receives each tick. */
+typedef struct {
+  ct_vec3 position, velocity;   /* own, m, m/s */
+  ct_quat attitude;
+  ct_vec3 body_rate;            /* rad/s, body frame */
+  ct_vec3 payload_position, payload_velocity;
+  ct_vec3 team_positions[CT_MAX_ROBOTS]; /* every robot, team order (own included) */
+  ct_vec3 ref_position, ref_velocity, ref_acceleration;
+  float ref_yaw;                /* rad */
+} ct_input;
+
+typedef struct {
+  float thrust;                 /* N */
+  ct_vec3 torque;               /* N m, body */
+  float motor_forces[4];        /* N, after mixing and limits */
+  ct_quat q_desired;
+  ct_vec3 mu_desired;           /* N, this robot's desired cable force */
+  ct_vec3 mu[CT_MAX_ROBOTS];    /* N, the whole team's allocation */
+  int qp_status;                /* enum ct_qp_status; fallback used unless SOLVED */
+  int qp_iterations;
+  int qp_fallback;              /* 0 none, 1 last feasible solution, 2 min-norm */
+} ct_output;
+
+/* Warm start of the QP: the rows active at the last solution. */
+typedef struct {
+  int count;
+  int rows[CT_QP_MAX_ACTIVE];
+} ct_qp_warm;
+
+/* A QP of the allocation's form: minimise 1/2 sum |mu_i|^2 + smoothing sum |mu_i - prev_i|^2
+   subject to sum mu_i = force and normal_r . mu_{robot_r} <= bound_r for every row r. */
+typedef struct {
+  int team_size;
+  int rows;
+  int robot[CT_QP_MAX_ROWS];
+  ct_vec3 normal[CT_QP_MAX_ROWS];
+  float bound[CT_QP_MAX_ROWS];
+  ct_vec3 force;
+  float smoothing;
+  ct_vec3 previous[CT_MAX_ROBOTS];
+  float tolerance;
+  int max_iterations;
+  /* solver workspace: the Cholesky factor of the active rows' Gram matrix */
+  float chol[CT_QP_MAX_ACTIVE * CT_QP_MAX_ACTIVE];
+} ct_qp;
+
+/* Controller memory between ticks (one per robot; no state is shared between robots). */
+typedef struct {
+  ct_vec3 integral;
+  ct_vec3 last_payload_velocity;
+  int have_last_payload_velocity;
+  ct_vec3 last_mu[CT_MAX_ROBOTS];
+  int have_last_mu;
+  ct_qp_warm warm;
+  ct_qp qp;
+} ct_state;
+
+void ct_reset(ct_state *state);
+/* Single-robot geometric controller (Lee 2010): tracks ref_* with the robot itself. */
+void ct_single_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out);
+/* Payload cascade (seed Sec. II-C) with min-norm or QP allocation. */
+void ct_payload_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out);
+/* The allocation QP alone (for tests and benchmarks); returns enum ct_qp_status. */
+int ct_qp_solve(ct_qp *qp, ct_qp_warm *warm, ct_vec3 *mu, int *iterations);
+/* Fill qp with the rows the controller would build for this tick. */
+void ct_qp_build(const ct_params *p, const ct_input *in, ct_vec3 force, const ct_vec3 *previous, ct_qp *qp);
+
+#ifdef __cplusplus
+}
+#endif
+#endif

@@ -1,0 +1,108 @@
+/* Geometric controllers: single robot (Lee 2010) and the payload cascade (seed Sec. II-C).
+   Mirrors cabletrans_cli/control/lee.py and cascade.py line by line, in float32. */
+#include <string.h>
+
+#include "allocation.h"
+#include "cabletrans.h"
+#include "ct_math.h"
+
+void ct_reset(ct_state *state) { memset(state, 0, sizeof(*state)); }
+
+/* Body z along the desired force, body x as close to the heading as it can be. */
+static ct_mat3 desired_rotation(ct_vec3 force, float yaw) {
+  float fn = vnorm(force);
+  ct_vec3 b3 = fn > 1e-9f ? vscale(1.0f / fn, force) : v3(0.0f, 0.0f, 1.0f);
+  ct_vec3 b2 = vcross(b3, v3(cosf(yaw), sinf(yaw), 0.0f));
+  float n2 = vnorm(b2);
+  if (n2 < 1e-6f) { /* force horizontal along the heading: any b2 in the plane works */
+    b2 = vcross(b3, v3(-sinf(yaw), cosf(yaw), 0.0f));
+    n2 = vnorm(b2);
+  }
+  b2 = vscale(1.0f / n2, b2);
+  return mat_from_columns(vcross(b2, b3), b2, b3);
+}
+
+/* Thrust along the current body z, attitude torques with zero desired rates, then the mixer. */
+static void finish(const ct_params *p, const ct_input *in, ct_vec3 force, float yaw, ct_output *out) {
+  ct_mat3 R = quat_to_mat(in->attitude);
+  ct_mat3 Rd = desired_rotation(force, yaw);
+  ct_mat3 S = mat_t_mat(&Rd, &R); /* R_d^T R;  e_R = vee(S - S^T) / 2 */
+  ct_vec3 e_r = v3(0.5f * (S.m[7] - S.m[5]), 0.5f * (S.m[2] - S.m[6]), 0.5f * (S.m[3] - S.m[1]));
+  ct_vec3 w = in->body_rate;
+  ct_vec3 jw = vmul(p->inertia, w);
+  out->torque = vadd(vsub(vscale(-1.0f, vmul(p->kr, e_r)), vmul(p->komega, w)), vcross(w, jw));
+  float thrust = force.x * R.m[2] + force.y * R.m[5] + force.z * R.m[8];
+  out->thrust = thrust > 0.0f ? thrust : 0.0f;
+  out->q_desired = mat_to_quat(&Rd);
+
+  /* x configuration, Crazyflie motor order; clip each motor to [0, max] */
+  const float k4 = 4.0f * p->arm_length / sqrtf(2.0f);
+  const float c4 = 4.0f * p->torque_thrust_ratio;
+  const float base = 0.25f * out->thrust;
+  const float tx = out->torque.x / k4, ty = out->torque.y / k4, tz = out->torque.z / c4;
+  const float f[4] = {base - tx - ty + tz, base - tx + ty - tz, base + tx + ty + tz, base + tx - ty - tz};
+  for (int i = 0; i < 4; i++) {
+    float v = f[i] < 0.0f ? 0.0f : f[i];
+    out->motor_forces[i] = v > p->max_motor_force ? p->max_motor_force : v;
+  }
+}
+
+/* a_r - g + Kp e_p + Kd e_v + Ki int e_p, integrating the position error */
+static ct_vec3 feedback(ct_state *s, float dt, ct_vec3 kp, ct_vec3 kd, ct_vec3 ki, float gravity,
+                        ct_vec3 position, ct_vec3 velocity, const ct_input *in) {
+  ct_vec3 e_p = vsub(in->ref_position, position);
+  ct_vec3 e_v = vsub(in->ref_velocity, velocity);
+  s->integral = vadd(s->integral, vscale(dt, e_p));
+  return vadd(vadd(in->ref_acceleration, v3(0.0f, 0.0f, gravity)),
+              vadd(vadd(vmul(kp, e_p), vmul(kd, e_v)), vmul(ki, s->integral)));
+}
+
+void ct_single_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out) {
+  memset(out, 0, sizeof(*out));
+  ct_vec3 acc = feedback(s, p->dt, p->kp, p->kd, p->ki, p->gravity, in->position, in->velocity, in);
+  finish(p, in, vscale(p->mass, acc), in->ref_yaw, out);
+}
+
+/* a0 - g as this robot believes it: the payload's acceleration is not measured */
+static ct_vec3 acceleration_minus_gravity(const ct_params *p, ct_state *s, const ct_input *in) {
+  ct_vec3 up = v3(0.0f, 0.0f, p->gravity);
+  if (p->acceleration == CT_ACC_REFERENCE) return vadd(in->ref_acceleration, up);
+  if (p->acceleration == CT_ACC_ZERO) return up;
+  ct_vec3 last = s->last_payload_velocity;
+  int had = s->have_last_payload_velocity;
+  s->last_payload_velocity = in->payload_velocity;
+  s->have_last_payload_velocity = 1;
+  if (!had) return up;
+  return vadd(vscale(1.0f / p->dt, vsub(in->payload_velocity, last)), up);
+}
+
+/* u = u_par + u_perp from the measured cable state and the desired cable force */
+static ct_vec3 cable_force(const ct_params *p, ct_vec3 mu, const ct_input *in, ct_vec3 acc) {
+  const float m = p->mass, l = p->cable_length;
+  ct_vec3 q = vnormalize(vsub(in->payload_position, in->position));
+  ct_vec3 dq = vscale(1.0f / l, vsub(in->payload_velocity, in->velocity));
+  dq = vsub(dq, vscale(vdot(dq, q), q)); /* only the part that turns the cable */
+  ct_vec3 w = vcross(q, dq);
+  float q_acc = vdot(q, acc);
+  ct_vec3 u_par = vscale(vdot(q, mu) + m * l * vdot(w, w) + m * q_acc, q);
+
+  float mu_norm = vnorm(mu);
+  /* no desired direction without a desired force (massless payload): no cable error */
+  ct_vec3 e_q = mu_norm > 1e-9f ? vcross(vscale(-1.0f / mu_norm, mu), q) : v3(0.0f, 0.0f, 0.0f);
+  ct_vec3 correction = vscale(-1.0f, vadd(vmul(p->kq, e_q), vmul(p->kw, w)));
+  /* u_perp = m l hat(q) correction - m hat(q)^2 acc, with -hat(q)^2 acc = acc - q (q . acc) */
+  ct_vec3 u_perp = vadd(vscale(m * l, vcross(q, correction)), vscale(m, vsub(acc, vscale(q_acc, q))));
+  return vadd(u_par, u_perp);
+}
+
+void ct_payload_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out) {
+  memset(out, 0, sizeof(*out));
+  ct_vec3 payload_acc = feedback(s, p->dt, p->payload_kp, p->payload_kd, p->payload_ki, p->gravity,
+                                 in->payload_position, in->payload_velocity, in);
+  ct_vec3 force = vscale(p->payload_mass, payload_acc);
+  ct_allocate(p, s, in, force, out);
+  ct_vec3 mu = out->mu[p->index];
+  ct_vec3 u = cable_force(p, mu, in, acceleration_minus_gravity(p, s, in));
+  out->mu_desired = mu;
+  finish(p, in, u, in->ref_yaw, out);
+}
