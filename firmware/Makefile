@@ -20,11 +20,18 @@ $(BUILD)/host/libcabletrans.a: $(SOURCES) include/cabletrans.h src/*.h
 # Objects as they would link into the Crazyflie firmware (out-of-tree controller).
 arm: $(SOURCES) include/cabletrans.h src/*.h
 	mkdir -p $(BUILD)/arm
+	rm -f $(BUILD)/arm/*.o
 	$(foreach s,$(SOURCES),$(ARM_CC) $(CFLAGS_COMMON) $(ARM_FLAGS) -c $(s) -o $(BUILD)/arm/$(notdir $(s:.c=.o)) &&) true
 
-# text = flash; data + bss = static RAM (per object, then the total)
-size: arm
+# One robot's controller linked as the Crazyflie holds it (static structs, libm, newlib-nano
+# start-up): text + data = flash, data + bss = static RAM.
+$(BUILD)/arm/footprint.elf: arm footprint/footprint.c
+	$(ARM_CC) $(CFLAGS_COMMON) $(ARM_FLAGS) -specs=nano.specs -specs=nosys.specs -Wl,--gc-sections \
+		footprint/footprint.c $(BUILD)/arm/*.o -lm -o $@
+
+size: $(BUILD)/arm/footprint.elf
 	arm-none-eabi-size -t $(BUILD)/arm/*.o
+	arm-none-eabi-size $(BUILD)/arm/footprint.elf
 
 clean:
 	rm -rf $(BUILD)
