@@ -91,7 +91,7 @@ def validate(spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML)."
 def sim(
     spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML).")],
     out_path: Annotated[
-        Optional[Path], typer.Option("--out", help="MCAP log to write [default: logs/NAME-ALLOCATION-TIME.mcap].")
+        Optional[Path], typer.Option("--out", help="MCAP log to write \\[default: logs/NAME-ALLOCATION-TIME.mcap].")
     ] = None,
     duration: Annotated[
         Optional[float], typer.Option("--duration", help="Override the spec's duration (s).", min=0.0)
@@ -103,6 +103,15 @@ def sim(
         Optional[ImplementationChoice],
         typer.Option("--implementation", help="Run the Python controller or the C firmware's."),
     ] = None,
+    compare: Annotated[
+        bool,
+        typer.Option(
+            "--compare",
+            help="Run the spec with min-norm and then with QP allocation; write both logs and their "
+            "comparison report. Logs go to logs/ under the default names, the report to reports/NAME-TIME/; "
+            "with --out X.mcap they are X-min_norm.mcap, X-qp.mcap and X-report/.",
+        ),
+    ] = False,
 ):
     """Simulate an experiment (software in the loop) and write its MCAP log."""
 
@@ -111,6 +120,10 @@ def sim(
         from cabletrans_cli.sim import simulate
         from cabletrans_cli.spec import load_spec, with_overrides
 
+        if compare:
+            if allocation is not None:
+                raise InputError("--compare runs both allocations (min-norm and qp); leave out --allocation.")
+            _compare(spec, out_path, duration, implementation.value if implementation else None)
         exp = with_overrides(
             load_spec(spec),
             duration=duration,
@@ -124,6 +137,94 @@ def sim(
         raise typer.Exit(result.status.exit_code)
 
     _guard(run)
+
+
+def _compare(spec: Path, out_path: Path | None, duration: float | None, implementation: str | None) -> None:
+    """sim --compare: min-norm run, QP run, comparison report; exits with the worse run's code."""
+    from cabletrans_cli.build import check_allocation_at_hover
+    from cabletrans_cli.report import make_report
+    from cabletrans_cli.sim import Status, simulate
+    from cabletrans_cli.spec import load_spec, with_overrides
+
+    base = load_spec(spec)
+    exps = [
+        with_overrides(base, duration=duration, allocation=a, implementation=implementation)
+        for a in ("min_norm", "qp")
+    ]
+    for exp in exps:  # both checked before either runs
+        check_allocation_at_hover(exp, str(spec))
+    if out_path is not None:
+        stem = out_path.stem if out_path.suffix == ".mcap" else out_path.name
+        paths = [out_path.with_name(f"{stem}-{e.controller.allocation}.mcap") for e in exps]
+        report_dir = out_path.with_name(f"{stem}-report")
+    else:
+        paths = [default_log_path(e) for e in exps]
+        report_dir = default_report_dir(base.name)
+    codes = []
+    for exp, path in zip(exps, paths):
+        result = simulate(exp, path, progress=_progress_bar(exp.duration))
+        colour = "green" if result.status is Status.completed else "red"
+        out.print(
+            f"{exp.controller.allocation.replace('_', '-'):<9} [{colour}]{result.status.value}[/], "
+            f"{result.sim_time:.2f} s simulated in {result.wall_time:.2f} s "
+            f"({result.real_time_factor:.1f}x real time), log {escape(str(path))}",
+            highlight=False,
+            soft_wrap=True,
+        )
+        codes.append(result.status.exit_code)
+        if result.status is Status.interrupted:
+            raise typer.Exit(result.status.exit_code)
+    out.print()
+    _print_report(make_report(paths, report_dir))
+    raise typer.Exit(max(codes))
+
+
+@app.command()
+def report(
+    logs: Annotated[list[Path], typer.Argument(help="MCAP logs; several are compared side by side.")],
+    out_dir: Annotated[
+        Optional[Path],
+        typer.Option(
+            "--out",
+            help="Folder for report.html, report.md, metrics.csv, metrics.json and the figures "
+            "\\[default: reports/NAME-TIME/, NAME from the first log's spec].",
+        ),
+    ] = None,
+    settle: Annotated[
+        float,
+        typer.Option("--settle", help="Settling time (s): the 'settled' metrics use the samples from here on.", min=0.0),
+    ] = 5.0,
+):
+    """Metrics, comparison table, figures and an HTML page from one or more run logs."""
+
+    def run():
+        from cabletrans_cli.report import analyse, write_report
+
+        analysis = analyse(logs, settle)
+        _print_report(write_report(analysis, out_dir or default_report_dir(analysis.runs[0].name)))
+
+    _guard(run)
+
+
+def default_report_dir(name: str) -> Path:
+    """reports/NAME-TIME/, never an existing folder."""
+    stem = f"{name}-{datetime.now():%Y%m%d-%H%M%S}"
+    path, k = Path("reports") / stem, 1
+    while path.exists():
+        k += 1
+        path = Path("reports") / f"{stem}-{k}"
+    return path
+
+
+def _print_report(report) -> None:
+    from cabletrans_cli.report.tables import rich_table
+
+    for run in report.runs:
+        for note in run.notes:
+            err.print(f"[yellow]warning:[/] {escape(str(run.path))}: {escape(note)}.", highlight=False, soft_wrap=True)
+    out.print(rich_table(report))
+    out.print(f"settled = from {report.settle:g} s on; definitions in docs/report.md", highlight=False)
+    out.print(f"report   {report.html_path}", highlight=False, soft_wrap=True, markup=False)
 
 
 def default_log_path(exp) -> Path:
@@ -201,6 +302,122 @@ def _print_summary(exp, result) -> None:
     # outside the table, which would crop a long path to the terminal width
     label_width = max(len(str(label)) for label in table.columns[0].cells) + 2
     out.print(f"{'log':<{label_width}}{result.log_path}", highlight=False, soft_wrap=True, markup=False)
+
+
+class SitlParamsChoice(str, Enum):
+    spec = "spec"
+    defaults = "defaults"
+
+
+@app.command()
+def sitl(
+    spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML).")],
+    port: Annotated[
+        int, typer.Option("--port", help="UDP port of the first robot; the others follow in spec order.", min=1, max=65535)
+    ] = 19850,
+    mocap_port: Annotated[
+        Optional[int], typer.Option("--mocap-port", help="UDP port of the motion-capture stream \\[default: PORT - 1].", min=1, max=65535)
+    ] = None,
+    out_path: Annotated[
+        Optional[Path], typer.Option("--out", help="MCAP log to write \\[default: logs/NAME-sitl-TIME.mcap].")
+    ] = None,
+    duration: Annotated[
+        Optional[float], typer.Option("--duration", help="Stop after this much time (s) \\[default: run until Ctrl-C].", min=0.0)
+    ] = None,
+    drop: Annotated[
+        float, typer.Option("--drop", help="Share of streamed datagrams (setpoints, positions, log data, pings) lost in each direction.", min=0.0, max=0.99)
+    ] = 0.0,
+    seed: Annotated[int, typer.Option("--seed", help="Seed of the --drop losses.")] = 0,
+    params: Annotated[
+        SitlParamsChoice,
+        typer.Option("--params", help="Boot the robots' parameters from the spec (as if uploaded) or from the firmware defaults."),
+    ] = SitlParamsChoice.spec,
+):
+    """Serve a virtual Crazyflie team to cflib over CRTP/UDP on 127.0.0.1 (software in the loop).
+
+    Each robot is a UDP endpoint, udp://127.0.0.1:PORT, PORT+1, ... in spec order, that answers as a Crazyflie running our C firmware: parameters, log blocks, high-level and streaming setpoints, external positions, emergency stop, the commander watchdog (0.5 s level, 2 s motors off). The simulator runs paced to the wall clock; a motion-capture stream of the team is served on PORT - 1 (docs/sitl.md).
+
+    Start state: the team hovers in the spec's initial configuration with taut cables, each robot on its single-robot controller holding its start position. A real flight starts with the payload on the ground and slack cables; slack cables and ground contact are not simulated yet. stabilizer.controller = 5 switches a robot to the payload controller.
+
+    Ctrl-C stops it (exit 130) with the MCAP log finished; --duration ends it with exit 0.
+    """
+
+    def run():
+        from cabletrans_cli.build import check_allocation_at_hover
+        from cabletrans_cli.firmware import MAX_ROBOTS
+        from cabletrans_cli.sitl.server import SitlConfig, SitlServer, endpoints
+        from cabletrans_cli.spec import load_spec
+
+        exp = load_spec(spec)
+        check_allocation_at_hover(exp, str(spec))
+        n = len(exp.robots)
+        if n > MAX_ROBOTS:
+            raise InputError(f"{spec}: the firmware supports at most {MAX_ROBOTS} robots (the spec has {n}).")
+        if port + n - 1 > 65535:
+            raise InputError(f"--port {port}: {n} robots need ports up to {port + n - 1}, beyond 65535.")
+        mocap = port - 1 if mocap_port is None else mocap_port
+        if not 1 <= mocap <= 65535 or port <= mocap < port + n:
+            raise InputError(f"--mocap-port {mocap}: choose a port from 1 to 65535 outside the robots' {port}-{port + n - 1}.")
+        config = SitlConfig(
+            log_path=out_path or _sitl_log_path(exp),
+            base_port=port,
+            mocap_port=mocap,
+            duration=duration or None,
+            drop=drop,
+            seed=seed,
+            boot_params=params.value,
+        )
+
+        def ready(server) -> None:
+            for name, uri in endpoints(exp, port):
+                out.print(f"{name:<12}{uri}", highlight=False, markup=False)
+            out.print(f"{'mocap':<12}udp://127.0.0.1:{mocap} (send {{\"cmd\": \"subscribe\"}})", highlight=False, markup=False)
+            out.print(f"{'log':<12}{config.log_path}", highlight=False, markup=False, soft_wrap=True)
+            out.print("ready: serving in real time, Ctrl-C to stop", highlight=False)
+            sys.stdout.flush()
+
+        result = SitlServer(exp, config, on_ready=ready).run()
+        _print_sitl_summary(result)
+        raise typer.Exit(result.status.exit_code)
+
+    _guard(run)
+
+
+def _sitl_log_path(exp) -> Path:
+    stem = f"{exp.name}-sitl-{datetime.now():%Y%m%d-%H%M%S}"
+    path, k = Path("logs") / f"{stem}.mcap", 1
+    while path.exists():
+        k += 1
+        path = Path("logs") / f"{stem}-{k}.mcap"
+    return path
+
+
+def _print_sitl_summary(result) -> None:
+    t = result.timing
+    table = Table(show_header=False, box=None, pad_edge=False)
+    table.add_row("status", result.status.value)
+    table.add_row(
+        "time",
+        f"{t.sim_time:.2f} s simulated in {t.wall_time:.2f} s (real-time factor {t.real_time_factor:.3f})",
+    )
+    if t.lateness_ms:
+        late, period = t.lateness_ms, t.period_ms
+        table.add_row(
+            "control ticks",
+            f"{t.ticks}, late by {late['p50']:.2f} ms (median), {late['p99']:.2f} ms (99%), {late['max']:.2f} ms (max)"
+            + (f"; period std {period['std']:.2f} ms" if period else "")
+            + (f"; {t.stalls} stalls" if t.stalls else ""),
+        )
+    for name, c in result.robots.items():
+        table.add_row(
+            name,
+            f"{c['received']} packets in, {c['sent']} out, {c['bad_packets']} bad, {c['dropped']} dropped, "
+            f"{c['external_positions']} external positions" + (", emergency-stopped" if c["emergency_stopped"] else ""),
+        )
+    if result.ground_contact is not None:
+        table.add_row("ground contact", f"at {result.ground_contact:.2f} s")
+    out.print(table, highlight=False)
+    out.print(f"{'log':<16}{result.log_path}", highlight=False, soft_wrap=True, markup=False)
 
 
 if __name__ == "__main__":

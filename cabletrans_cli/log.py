@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import os
 import signal
+import struct
 import threading
 import time
 from operator import itemgetter
@@ -42,6 +43,7 @@ PAYLOAD_STATE = "/payload/state"
 PAYLOAD_REFERENCE = "/payload/reference"
 EVENTS = "/events"
 SUMMARY = "/summary"
+SCENE = "/scene"
 
 
 def robot_topic(robot: str, leaf: str) -> str:
@@ -155,6 +157,149 @@ SCHEMAS: dict[str, dict] = {
     },
 }
 
+
+# Foxglove's SceneUpdate (JSON flavour), so the 3D panel draws `/scene`: the panel recognises
+# the schema by its name, and every field is required as in Foxglove's published schema.
+# tests/test_scene.py checks these fields against the schema that foxglove-sdk ships.
+def _fg(title: str, description: str, properties: dict) -> dict:
+    return {
+        "title": title,
+        "description": description,
+        "type": "object",
+        "properties": properties,
+        "required": list(properties),
+    }
+
+
+def _fg_number(description: str) -> dict:
+    return {"type": "number", "description": description}
+
+
+def _fg_array(items: dict, description: str) -> dict:
+    return {"type": "array", "items": items, "description": description}
+
+
+def _fg_xyz(title: str, description: str, what: str = "component") -> dict:
+    return _fg(title, description, {k: _fg_number(f"{k} {what}") for k in "xyz"})
+
+
+def _fg_time(title: str, description: str, sec_min: int | None) -> dict:
+    sec = {"type": "integer", "description": "Whole seconds"}
+    if sec_min is not None:
+        sec["minimum"] = sec_min
+    nsec = {"type": "integer", "minimum": 0, "maximum": 999_999_999, "description": "Nanoseconds"}
+    return {"type": "object", "title": title, "properties": {"sec": sec, "nsec": nsec}, "description": description}
+
+
+_FG_COLOR = _fg("foxglove.Color", "RGBA colour, each channel in [0, 1]", {
+    c: _fg_number(f"{name} value between 0 and 1")
+    for c, name in zip("rgba", ("Red", "Green", "Blue", "Alpha"))
+})
+_FG_POSE = _fg("foxglove.Pose", "Position and orientation in the entity's frame", {
+    "position": _fg_xyz("foxglove.Vector3", "Position, m"),
+    "orientation": _fg("foxglove.Quaternion", "Orientation quaternion", {
+        k: _fg_number(f"{k} value") for k in "xyzw"
+    }),
+})
+_FG_SIZE = _fg_xyz("foxglove.Vector3", "Size along each axis, m")
+_FG_POINT = _fg_xyz("foxglove.Point3", "A point, m", "coordinate position")
+_FG_BOOL = {"type": "boolean"}
+_FG_STRING = {"type": "string"}
+_FG_INDICES = _fg_array({"type": "integer", "minimum": 0}, "Indices into points (optional)")
+_FG_POSE_SIZE_COLOR = {"pose": _FG_POSE, "size": _FG_SIZE, "color": _FG_COLOR}
+
+_FG_ENTITY = _fg(
+    "foxglove.SceneEntity",
+    "A visual element: primitives that share one frame of reference",
+    {
+        "timestamp": _fg_time("time", "Timestamp of the entity", 0),
+        "frame_id": {**_FG_STRING, "description": "Frame of reference"},
+        "id": {**_FG_STRING, "description": "Identifier, unique within the topic"},
+        "lifetime": _fg_time("duration", "Time to display, zero for ever", None),
+        "frame_locked": {**_FG_BOOL, "description": "Move with the frame after display"},
+        "metadata": _fg_array(
+            _fg("foxglove.KeyValuePair", "A key with its value", {"key": _FG_STRING, "value": _FG_STRING}),
+            "Free-form metadata",
+        ),
+        "arrows": _fg_array(_fg("foxglove.ArrowPrimitive", "An arrow along the pose's x axis", {
+            "pose": _FG_POSE,
+            "shaft_length": _fg_number("Shaft length, m"),
+            "shaft_diameter": _fg_number("Shaft diameter, m"),
+            "head_length": _fg_number("Head length, m"),
+            "head_diameter": _fg_number("Head diameter, m"),
+            "color": _FG_COLOR,
+        }), "Arrow primitives"),
+        "cubes": _fg_array(_fg("foxglove.CubePrimitive", "A cuboid", _FG_POSE_SIZE_COLOR), "Cube primitives"),
+        "spheres": _fg_array(
+            _fg("foxglove.SpherePrimitive", "A sphere or ellipsoid", _FG_POSE_SIZE_COLOR), "Sphere primitives"
+        ),
+        "cylinders": _fg_array(_fg("foxglove.CylinderPrimitive", "A cylinder, cone or truncated cone", {
+            "pose": _FG_POSE,
+            "size": _FG_SIZE,
+            "bottom_scale": _fg_number("Bottom face scale, 0-1"),
+            "top_scale": _fg_number("Top face scale, 0-1"),
+            "color": _FG_COLOR,
+        }), "Cylinder primitives"),
+        "lines": _fg_array(_fg("foxglove.LinePrimitive", "Points connected by lines", {
+            "type": {
+                "title": "foxglove.LineType",
+                "description": "0 line strip, 1 line loop, 2 line list",
+                "oneOf": [{"const": 0}, {"const": 1}, {"const": 2}],
+            },
+            "pose": _FG_POSE,
+            "thickness": _fg_number("Line thickness, m (or px if scale invariant)"),
+            "scale_invariant": {**_FG_BOOL, "description": "Thickness in screen pixels"},
+            "points": _fg_array(_FG_POINT, "Points along the line"),
+            "color": _FG_COLOR,
+            "colors": _fg_array(_FG_COLOR, "Per-point colours (optional)"),
+            "indices": _FG_INDICES,
+        }), "Line primitives"),
+        "triangles": _fg_array(_fg("foxglove.TriangleListPrimitive", "A set of triangles", {
+            "pose": _FG_POSE,
+            "points": _fg_array(_FG_POINT, "Vertices, three per triangle"),
+            "color": _FG_COLOR,
+            "colors": _fg_array(_FG_COLOR, "Per-vertex colours (optional)"),
+            "indices": _FG_INDICES,
+        }), "Triangle list primitives"),
+        "texts": _fg_array(_fg("foxglove.TextPrimitive", "A text label", {
+            "pose": _FG_POSE,
+            "billboard": {**_FG_BOOL, "description": "Always face the camera"},
+            "font_size": _fg_number("Font size, m (or px if scale invariant)"),
+            "scale_invariant": {**_FG_BOOL, "description": "Font size in screen pixels"},
+            "color": _FG_COLOR,
+            "text": {**_FG_STRING, "description": "Text"},
+        }), "Text primitives"),
+        "models": _fg_array(_fg("foxglove.ModelPrimitive", "A 3D model from a URL or inline data", {
+            "pose": _FG_POSE,
+            "scale": _FG_SIZE,
+            "color": _FG_COLOR,
+            "override_color": {**_FG_BOOL, "description": "Use color instead of the model's own"},
+            "url": {**_FG_STRING, "description": "Model URL"},
+            "media_type": {**_FG_STRING, "description": "Media type of data"},
+            "data": {**_FG_STRING, "contentEncoding": "base64", "description": "Inline model data"},
+        }), "Model primitives"),
+    },
+)
+
+SCHEMAS["foxglove.SceneUpdate"] = {
+    "$schema": _DRAFT,
+    **_fg("foxglove.SceneUpdate", "An update to the entities displayed in a 3D scene", {
+        "deletions": _fg_array(
+            _fg("foxglove.SceneEntityDeletion", "Removes previously published entities", {
+                "timestamp": _fg_time("time", "Only matching entities older than this go", 0),
+                "type": {
+                    "title": "foxglove.SceneEntityDeletionType",
+                    "description": "0 matching id, 1 all",
+                    "oneOf": [{"const": 0}, {"const": 1}],
+                },
+                "id": {**_FG_STRING, "description": "Identifier to match (type 0)"},
+            }),
+            "Scene entities to delete",
+        ),
+        "entities": _fg_array(_FG_ENTITY, "Scene entities to add or replace"),
+    }),
+}
+
 # topic family -> schema name; `<robot>` topics share one schema.
 TOPIC_SCHEMAS: dict[str, str] = {
     PAYLOAD_STATE: "cabletrans.PayloadState",
@@ -164,6 +309,7 @@ TOPIC_SCHEMAS: dict[str, str] = {
     "/robots/<robot>/allocation": "cabletrans.Allocation",
     EVENTS: "cabletrans.Event",
     SUMMARY: "cabletrans.Summary",
+    SCENE: "foxglove.SceneUpdate",
 }
 
 
@@ -300,6 +446,7 @@ class LogWriter:
                 )
             self._ch_events = channel(EVENTS, EVENTS)
             self._ch_summary = channel(SUMMARY, SUMMARY)
+            self._ch_scene = channel(SCENE, SCENE)
             self._file.flush()
         except BaseException:
             self._file.close()
@@ -398,6 +545,10 @@ class LogWriter:
 
     def summary(self, t_ns: int, summary: Mapping[str, Any]) -> None:
         self._add(self._ch_summary, t_ns, _dumps(summary, _default_free, _OPT_FREE))
+
+    def scene(self, t_ns: int, update: Mapping[str, Any]) -> None:
+        """A foxglove.SceneUpdate message (see cabletrans_cli.scene) for Foxglove's 3D panel."""
+        self._add(self._ch_scene, t_ns, _dumps(update, _default, _OPT))
 
     # -- mechanics ------------------------------------------------------------------------
 
@@ -545,6 +696,13 @@ class Log:
             self._decoded[topic] = decoded
         return list(decoded)
 
+    def raw(self, topic: str) -> list[tuple[int, bytes]]:
+        """(log_time ns, JSON bytes) pairs of one topic in time order, not decoded.
+
+        For readers that decode many messages at once (the report joins them into one array).
+        """
+        return list(self._raw.get(topic, ()))
+
     def schema(self, topic: str) -> dict | None:
         """The JSON Schema of a topic's channel, None for an unknown topic."""
         return self._schemas.get(topic)
@@ -612,8 +770,70 @@ def _read_indexed(stream, collector: _Collector) -> None:
     for record in reader.iter_metadata():
         if record.name == METADATA_NAME:
             collector.metadata.update(record.metadata)
+    fast = _read_chunks(stream, summary)
+    if fast is not None:
+        for channel_id, messages in fast.items():
+            collector.raw[summary.channels[channel_id].topic].extend(messages)
+        return
     for _schema, channel, message in reader.iter_messages(log_time_order=False):
         collector.message(channel, message)
+
+
+_CHUNK, _MESSAGE = 0x06, 0x05
+_RECORD = struct.Struct("<BQ")  # opcode, record length
+_CHUNK_HEAD = struct.Struct("<QQQII")  # start, end, uncompressed size, crc, compression length
+_MESSAGE_HEAD = struct.Struct("<HIQ")  # channel id, sequence, log time (publish time follows)
+_MESSAGE_DATA = 9 + 2 + 4 + 8 + 8  # record header + message header, to the data
+
+
+def _read_chunks(stream, summary) -> dict[int, list[tuple[int, bytes]]] | None:
+    """Messages of every chunk, channel id -> (log_time, data), by walking the chunk bytes.
+
+    Several times faster than mcap's record objects for logs of 10^5 messages. Returns None
+    when the file is not laid out as this reader expects (unknown compression, messages
+    outside chunks, counts that do not add up), and mcap's reader is used instead.
+    """
+    stats = summary.statistics
+    if stats is None or not summary.chunk_indexes:
+        return None
+    import zstandard
+
+    decompress = zstandard.ZstdDecompressor().decompress
+    out: dict[int, list[tuple[int, bytes]]] = {channel_id: [] for channel_id in summary.channels}
+    read_record, read_head, read_message = _RECORD.unpack_from, _CHUNK_HEAD.unpack_from, _MESSAGE_HEAD.unpack_from
+    count = 0
+    try:
+        for index in sorted(summary.chunk_indexes, key=lambda c: c.chunk_start_offset):
+            stream.seek(index.chunk_start_offset)
+            chunk = stream.read(index.chunk_length)
+            opcode, length = read_record(chunk, 0)
+            if opcode != _CHUNK or len(chunk) < 9 + length:
+                return None
+            _, _, size, _, name_length = read_head(chunk, 9)
+            at = 9 + _CHUNK_HEAD.size
+            compression = chunk[at : at + name_length]
+            at += name_length
+            (records_length,) = struct.unpack_from("<Q", chunk, at)
+            records = chunk[at + 8 : at + 8 + records_length]
+            if compression == b"zstd":
+                records = decompress(records, max_output_size=size)
+            elif compression != b"":
+                return None
+            if len(records) != size:
+                return None
+            at, end = 0, len(records)
+            while at < end:
+                opcode, length = read_record(records, at)
+                if opcode == _MESSAGE:
+                    channel_id, _, log_time = read_message(records, at + 9)
+                    out[channel_id].append((log_time, records[at + _MESSAGE_DATA : at + 9 + length]))
+                    count += 1
+                at += 9 + length
+            if at != end:
+                return None
+    except (struct.error, KeyError, zstandard.ZstdError):
+        return None
+    return out if count == stats.message_count else None
 
 
 def _read_stream(stream, collector: _Collector) -> bool:

@@ -19,6 +19,7 @@ from cabletrans_cli.build import build_controllers, build_team
 from cabletrans_cli.control.trajectory import make_trajectory
 from cabletrans_cli.dynamics import State, is_finite
 from cabletrans_cli.log import LogWriter
+from cabletrans_cli.scene import SCENE_RATE, SceneBuilder
 
 
 class Status(str, Enum):
@@ -90,6 +91,9 @@ def simulate(
     dt = exp.physics_step
     substeps = max(1, round(1.0 / (exp.control_rate * dt)))
     log_every = max(1, round(exp.control_rate / exp.log_rate))
+    # the Foxglove scene: at most SCENE_RATE, never more often than the other topics
+    scene_every = max(1, round(exp.control_rate / min(SCENE_RATE, exp.log_rate)))
+    scene = SceneBuilder.from_experiment(exp)
     ticks = round(exp.duration * exp.control_rate)
     ground = exp.ground.height if exp.ground is not None else None
     pairs = list(combinations(range(len(names)), 2))
@@ -137,6 +141,8 @@ def simulate(
                     _log_tick(log, t_ns, state, reference, commands, outputs)
                     if progress is not None:
                         progress(t)
+                if tick % scene_every == 0:
+                    _log_scene(log, scene, t_ns, state, reference, commands)
 
                 # Collisions: robot centres closer than the collision distance.
                 for i, j in pairs:
@@ -198,6 +204,21 @@ def _below(state: State, height: float) -> bool:
     if state.payload is not None and state.payload.position[2] < height:
         return True
     return any(r.position[2] < height for r in state.robots)
+
+
+def _log_scene(log: LogWriter, scene: SceneBuilder, t_ns: int, state: State, reference, commands) -> None:
+    robots = state.robots
+    log.scene(
+        t_ns,
+        scene.update(
+            t_ns,
+            state.payload.position if state.payload is not None else None,
+            [r.position for r in robots],
+            [r.attitude for r in robots],
+            [c.thrust for c in commands],
+            reference.position,
+        ),
+    )
 
 
 def _log_tick(log: LogWriter, t_ns: int, state: State, reference, commands, outputs) -> None:

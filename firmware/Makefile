@@ -1,7 +1,7 @@
 # cabletrans firmware: host library and Cortex-M4F (Crazyflie STM32F405) build with size report.
 CFLAGS_COMMON = -std=c99 -O2 -Wall -Wextra -Wpedantic -Wshadow -Wdouble-promotion -Wconversion \
                 -Wno-sign-conversion -fno-math-errno -Werror -Iinclude
-SOURCES = src/controller.c src/allocation.c src/qp.c
+SOURCES = src/controller.c src/allocation.c src/qp.c src/vars.c
 ARM_CC = arm-none-eabi-gcc
 ARM_FLAGS = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -ffunction-sections -fdata-sections
 BUILD = build
@@ -12,13 +12,13 @@ all: host
 
 host: $(BUILD)/host/libcabletrans.a
 
-$(BUILD)/host/libcabletrans.a: $(SOURCES) include/cabletrans.h src/*.h
+$(BUILD)/host/libcabletrans.a: $(SOURCES) include/*.h include/*.def src/*.h
 	mkdir -p $(BUILD)/host
 	$(foreach s,$(SOURCES),$(CC) $(CFLAGS_COMMON) -fPIC -c $(s) -o $(BUILD)/host/$(notdir $(s:.c=.o)) &&) true
 	ar rcs $@ $(BUILD)/host/*.o
 
 # Objects as they would link into the Crazyflie firmware (out-of-tree controller).
-arm: $(SOURCES) include/cabletrans.h src/*.h
+arm: $(SOURCES) include/*.h include/*.def src/*.h
 	mkdir -p $(BUILD)/arm
 	rm -f $(BUILD)/arm/*.o
 	$(foreach s,$(SOURCES),$(ARM_CC) $(CFLAGS_COMMON) $(ARM_FLAGS) -c $(s) -o $(BUILD)/arm/$(notdir $(s:.c=.o)) &&) true

@@ -10,11 +10,12 @@ from pathlib import Path
 from cffi import FFI
 
 HERE = Path(__file__).resolve().parent
-SOURCES = ["src/controller.c", "src/allocation.c", "src/qp.c"]
+SOURCES = ["src/controller.c", "src/allocation.c", "src/qp.c", "src/vars.c"]
+HEADERS = ["cabletrans.h", "cabletrans_vars.h"]
 
 
 def declarations() -> str:
-    text = (HERE / "include" / "cabletrans.h").read_text()
+    text = "\n".join((HERE / "include" / h).read_text() for h in HEADERS)
     text = re.sub(r"/\*.*?\*/", "", text, flags=re.S)
     literals, lines = {}, []
     for line in text.splitlines():
@@ -38,7 +39,7 @@ ffibuilder = FFI()
 ffibuilder.cdef(declarations())
 ffibuilder.set_source(
     "cabletrans_cli._firmware",
-    '#include "cabletrans.h"',
+    "".join(f'#include "{h}"\n' for h in HEADERS),
     sources=[str((HERE / s).relative_to(HERE.parent)) for s in SOURCES],
     include_dirs=[str((HERE / "include").relative_to(HERE.parent))],
     extra_compile_args=["-std=c99", "-O2", "-Wdouble-promotion", "-fno-math-errno"],

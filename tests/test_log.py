@@ -173,6 +173,41 @@ def test_round_trip(tmp_path):
     assert log.schema("/robots/cf2/command")["title"] == "cabletrans.RobotCommand"
 
 
+def test_chunk_reader_agrees_with_mcaps_reader(tmp_path, monkeypatch):
+    import cabletrans_cli.log as log_module
+
+    path = tmp_path / "run.mcap"
+    with _writer(path, chunk_bytes=8 * 1024) as w:  # many chunks
+        _write_all(w, 200)
+        w.scene(5, {"deletions": [], "entities": []})
+    fast = read_log(path)
+    monkeypatch.setattr(log_module, "_read_chunks", lambda stream, summary: None)
+    slow = read_log(path)
+    assert fast.topics() == slow.topics() and "/scene" in fast.topics()
+    for topic in slow.topics():
+        assert fast.raw(topic) == slow.raw(topic), topic
+    assert fast.schema("/scene")["title"] == "foxglove.SceneUpdate"
+
+
+def test_files_from_other_writers_fall_back_to_mcaps_reader(tmp_path):
+    from mcap.writer import CompressionType, Writer
+
+    path = tmp_path / "other.mcap"
+    with open(path, "wb") as f:
+        # lz4 chunks: a layout the chunk walker leaves to mcap
+        writer = Writer(f, compression=CompressionType.LZ4)
+        writer.start()
+        schema = writer.register_schema("x", "jsonschema", b"{}")
+        channel = writer.register_channel("/robots/cf9/state", "json", schema)
+        for k in range(50):
+            writer.add_message(channel, k * 1000, orjson.dumps({"position": [k, 0, 0]}), k * 1000)
+        writer.finish()
+    log = read_log(path)
+    assert not log.truncated
+    assert log.robots == ["cf9"]  # from the topic names: no cabletrans metadata
+    assert [m["position"][0] for _, m in log.messages("/robots/cf9/state")] == list(range(50))
+
+
 def test_non_finite_and_free_form_values(tmp_path):
     path = tmp_path / "odd.mcap"
     with _writer(path) as w:

@@ -133,6 +133,10 @@ void ct_reset(ct_state *state);
 void ct_single_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out);
 /* Payload cascade (seed Sec. II-C) with min-norm or QP allocation. */
 void ct_payload_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out);
+/* Attitude loop and mixer only: thrust along the current body z towards the desired force
+   (world frame, N), heading ref_yaw. For setpoints that are not positions: the commander
+   watchdog's level hover, attitude setpoints. */
+void ct_force_update(const ct_params *p, const ct_input *in, ct_vec3 force, ct_output *out);
 /* The allocation QP alone (for tests and benchmarks); returns enum ct_qp_status. */
 int ct_qp_solve(ct_qp *qp, ct_qp_warm *warm, ct_vec3 *mu, int *iterations);
 /* Fill qp with the rows the controller would build for this tick. */

@@ -63,6 +63,11 @@ void ct_single_update(const ct_params *p, ct_state *s, const ct_input *in, ct_ou
   finish(p, in, vscale(p->mass, acc), in->ref_yaw, out);
 }
 
+void ct_force_update(const ct_params *p, const ct_input *in, ct_vec3 force, ct_output *out) {
+  memset(out, 0, sizeof(*out));
+  finish(p, in, force, in->ref_yaw, out);
+}
+
 /* a0 - g as this robot believes it: the payload's acceleration is not measured */
 static ct_vec3 acceleration_minus_gravity(const ct_params *p, ct_state *s, const ct_input *in) {
   ct_vec3 up = v3(0.0f, 0.0f, p->gravity);

@@ -17,6 +17,7 @@
  * Warm start: the previous active set, with its multipliers recomputed and negative ones
  * dropped, is a dual-feasible start, so a slowly changing problem needs few steps.
  */
+#include <float.h>
 #include <math.h>
 #include <string.h>
 
@@ -197,6 +198,18 @@ int ct_qp_solve(ct_qp *qp, ct_qp_warm *warm, ct_vec3 *mu, int *iterations) {
   }
   if (status == CT_QP_SOLVED) {
     primal(qp, &sv, x);
+    /* sum x_i = F holds by construction only up to the rounding of the pulls; numerically
+       dependent active rows (an infeasible problem the pivots let through) drive the multipliers
+       up until that rounding breaks the equality: report it rather than hand out such a point */
+    ct_vec3 sum = v3(0.0f, 0.0f, 0.0f);
+    for (int i = 0; i < n; i++) sum = vadd(sum, x[i]);
+    ct_vec3 miss = vsub(sum, qp->force);
+    float size = fabsf(qp->force.x) + fabsf(qp->force.y) + fabsf(qp->force.z);
+    float limit = qp->tolerance + 32.0f * FLT_EPSILON * size;
+    if (!(fabsf(miss.x) <= limit && fabsf(miss.y) <= limit && fabsf(miss.z) <= limit))
+      status = CT_QP_INFEASIBLE;
+  }
+  if (status == CT_QP_SOLVED) {
     memcpy(mu, x, sizeof(ct_vec3) * (size_t)n);
     if (warm) {
       warm->count = sv.count;

@@ -1,0 +1,524 @@
+"""Per-run metrics from the frames of frames.py; definitions and units in docs/report.md.
+
+A metric the log cannot answer (no such topic, no payload, a min-norm run asked for QP
+times, a run shorter than the settling time) is `NotAvailable` with the reason, shown as
+"n/a (reason)" and written as null.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from functools import reduce
+from itertools import combinations
+
+import numpy as np
+import pandas as pd
+
+from cabletrans_cli.report.frames import Run
+
+# Allocated forces may sit this far outside a half-space and still count as on it: OSQP
+# stops at a tolerance of about 1e-7 N absolute plus relative, and firmware logs are float32.
+VIOLATION_TOLERANCE = 1e-4  # N
+DEFAULT_SETTLE = 5.0  # s
+
+
+class NotAvailable:
+    """A metric the log cannot answer, with the reason."""
+
+    __slots__ = ("reason",)
+
+    def __init__(self, reason: str):
+        self.reason = reason
+
+    def __repr__(self) -> str:
+        return f"n/a ({self.reason})"
+
+    def __eq__(self, other) -> bool:
+        return isinstance(other, NotAvailable) and other.reason == self.reason
+
+
+def available(value) -> bool:
+    return value is not None and not isinstance(value, NotAvailable)
+
+
+@dataclass(frozen=True)
+class Metric:
+    key: str
+    label: str
+    unit: str
+    fmt: str  # format spec, "sig" for 3 significant digits, "text" for strings
+    group: str
+    means: str = ""
+
+
+METRICS: tuple[Metric, ...] = (
+    Metric("status", "status", "", "text", "run", "How the run ended (the log's exit event)."),
+    Metric("duration_s", "logged time", "s", ".2f", "run", "Time of the last logged message."),
+    Metric("tracked", "tracked body", "", "text", "tracking",
+           "The payload, or the first robot when there is no payload."),
+    Metric("error_rms_cm", "tracking error RMS", "cm", "sig", "tracking",
+           "Root mean square of |position - reference| over the whole run."),
+    Metric("error_max_cm", "tracking error max", "cm", "sig", "tracking",
+           "Largest |position - reference| over the whole run."),
+    Metric("error_rms_settled_cm", "settled error RMS", "cm", "sig", "tracking",
+           "RMS of |position - reference| from the settling time on."),
+    Metric("error_max_settled_cm", "settled error max", "cm", "sig", "tracking",
+           "Largest |position - reference| from the settling time on."),
+    Metric("error_final_cm", "final error", "cm", "sig", "tracking",
+           "|position - reference| at the last logged sample."),
+    Metric("min_distance_m", "min robot distance", "m", ".3f", "safety",
+           "Smallest distance between two robot centres over the run."),
+    Metric("closest_pair", "closest approach", "", "text", "safety", "The pair and time of that distance."),
+    Metric("collision_distance_m", "collision distance", "m", "g", "safety",
+           "Robot centres closer than this collide (spec collision_distance)."),
+    Metric("collisions", "collisions", "", "d", "safety",
+           "Contact episodes: a pair coming closer than the collision distance, counted once per approach."),
+    Metric("first_collision", "first collision", "", "text", "safety", "The pair and time of the first contact."),
+    Metric("collision_time_s", "time in collision", "s", ".2f", "safety",
+           "Time during which at least one pair was in contact."),
+    Metric("violation_max_mn", "max hyperplane violation", "mN", "+.3f", "constraints",
+           "Largest (n . mu + offset) / |n| over the given half-spaces, robots and time; "
+           "positive = outside, zero or negative = held."),
+    Metric("violation_share_pct", "samples outside a hyperplane", "%", ".1f", "constraints",
+           "Share of robot samples whose allocated force is outside a half-space by more than 0.1 mN."),
+    Metric("separation_min_deg", "min cable-force angle", "deg", ".1f", "constraints",
+           "Smallest angle between two robots' allocated cable forces over the run."),
+    Metric("cable_angle_settled_deg", "settled cable angle", "deg", ".1f", "constraints",
+           "Mean angle between each cable (payload to robot) and +z from the settling time on."),
+    Metric("cable_angle_max_deg", "max cable angle", "deg", ".1f", "constraints",
+           "Largest cable angle from vertical over the run."),
+    Metric("thrust_peak_n", "thrust peak", "N", ".3f", "effort", "Largest commanded collective thrust of any robot."),
+    Metric("thrust_limit_n", "thrust limit", "N", ".3f", "effort",
+           "4 x max_motor_force: the most thrust the motors can give (smallest over the robots)."),
+    Metric("saturation_pct", "motor saturation", "%", ".1f", "effort",
+           "Share of command samples with a motor at 0 or at max_motor_force."),
+    Metric("qp_solve_median_us", "QP solve median", "us", ".1f", "qp", "Median allocation solve time."),
+    Metric("qp_solve_p99_us", "QP solve p99", "us", ".1f", "qp", "99th percentile of the solve time."),
+    Metric("qp_solve_max_us", "QP solve max", "us", ".1f", "qp", "Longest solve."),
+    Metric("qp_failures", "QP failures", "", "d", "qp",
+           "Solves that returned no usable solution (a fallback force was used)."),
+)
+BY_KEY = {m.key: m for m in METRICS}
+
+ROBOT_COLUMNS: tuple[Metric, ...] = (
+    Metric("min_distance_m", "min distance to another robot", "m", ".3f", "safety"),
+    Metric("cable_angle_settled_deg", "mean cable angle after settling", "deg", ".1f", "constraints"),
+    Metric("cable_angle_max_deg", "max cable angle", "deg", ".1f", "constraints"),
+    Metric("violation_max_mn", "max hyperplane violation", "mN", "+.3f", "constraints"),
+    Metric("thrust_peak_n", "thrust peak", "N", ".3f", "effort"),
+    Metric("saturation_pct", "time at motor saturation", "%", ".1f", "effort"),
+    Metric("qp_solve_median_us", "QP solve time median", "us", ".1f", "qp"),
+)
+
+
+def format_value(metric: Metric, value) -> str:
+    if isinstance(value, NotAvailable):
+        return f"n/a ({value.reason})"
+    if value is None:
+        return "n/a"
+    if metric.fmt == "text":
+        return str(value)
+    if metric.fmt == "sig":
+        return _significant(float(value))
+    if metric.fmt == "d":
+        return str(int(value))
+    return format(float(value), metric.fmt)
+
+
+def _significant(value: float, digits: int = 3) -> str:
+    if value == 0 or not math.isfinite(value):
+        return f"{value:g}" if value else "0"
+    if abs(value) < 1e-4:  # sub-micrometre in cm: digits after five zeros are unreadable
+        return f"{value:.{digits - 1}e}"
+    decimals = max(0, digits - 1 - int(math.floor(math.log10(abs(value)))))
+    return f"{value:.{decimals}f}"
+
+
+def bad(metric_key: str, value, run: Run) -> bool:
+    """Whether a value is a warning sign (shown in red)."""
+    if not available(value):
+        return False
+    if metric_key == "status":
+        return value != "completed"
+    if metric_key in ("collisions", "qp_failures"):
+        return value > 0
+    if metric_key == "min_distance_m":
+        return value < run.collision_distance
+    if metric_key == "violation_max_mn":
+        return value > 1e3 * VIOLATION_TOLERANCE
+    return False
+
+
+# ---------------------------------------------------------------------------------------------
+# time series shared by the metrics and the plots
+
+
+def _by_robot(frame: pd.DataFrame | None, robots: list[str]) -> dict[str, pd.DataFrame]:
+    if frame is None:
+        return {}
+    groups = {}
+    for robot, group in frame.groupby("robot", sort=False):
+        # duplicate stamps (a log written twice over) keep their last message
+        groups[str(robot)] = group.drop_duplicates("t", keep="last").sort_values("t")
+    return {r: groups[r] for r in robots if r in groups}
+
+
+def robot_frames(run: Run, family: str) -> dict[str, pd.DataFrame]:
+    """Per-robot frames of a family, in spec order, time-sorted."""
+    key = ("by_robot", family)
+    if key not in run.cache:
+        run.cache[key] = _by_robot(run.frames.get(family), run.robots)
+    return run.cache[key]
+
+
+def positions(run: Run) -> tuple[np.ndarray, list[str], np.ndarray] | None:
+    """(t [T], robots, positions [R, T, 3]) on the times all robots were logged at."""
+    if "positions" in run.cache:
+        return run.cache["positions"]
+    groups = robot_frames(run, "state")
+    result = None
+    if groups:
+        t = reduce(np.intersect1d, [g["t"].to_numpy() for g in groups.values()])
+        stack = []
+        for g in groups.values():
+            index = np.searchsorted(g["t"].to_numpy(), t)
+            stack.append(g[["x", "y", "z"]].to_numpy()[index])
+        result = (t, list(groups), np.stack(stack))
+    run.cache["positions"] = result
+    return result
+
+
+def payload_positions(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
+    frame = run.frames.get("payload")
+    if frame is None or not len(frame):
+        return None
+    frame = frame.drop_duplicates("t", keep="last").sort_values("t")
+    return frame["t"].to_numpy(), frame[["x", "y", "z"]].to_numpy()
+
+
+def tracking_error(run: Run) -> tuple[str, np.ndarray, np.ndarray] | NotAvailable:
+    """(tracked body, t, |p - p_ref| in m): the payload, or the first robot without a payload."""
+    if "error" in run.cache:
+        return run.cache["error"]
+    reference = run.frames.get("reference")
+    result: tuple | NotAvailable
+    if reference is None or not len(reference):
+        result = NotAvailable("no /payload/reference")
+    else:
+        reference = reference.drop_duplicates("t", keep="last").sort_values("t")
+        if run.has_payload:
+            tracked, body = "payload", payload_positions(run)
+            missing = "no /payload/state"
+        else:
+            groups = robot_frames(run, "state")
+            tracked = run.robots[0] if run.robots else "robot"
+            g = groups.get(tracked)
+            body = (g["t"].to_numpy(), g[["x", "y", "z"]].to_numpy()) if g is not None else None
+            missing = f"no state of {tracked}"
+        if body is None:
+            result = NotAvailable(missing)
+        else:
+            t, ib, ir = np.intersect1d(body[0], reference["t"].to_numpy(), return_indices=True)
+            error = np.linalg.norm(body[1][ib] - reference[["x", "y", "z"]].to_numpy()[ir], axis=1)
+            result = (tracked, t, error)
+    run.cache["error"] = result
+    return result
+
+
+def pair_distances(run: Run) -> tuple[np.ndarray, list[tuple[str, str]], np.ndarray] | None:
+    """(t, pairs, distances [pairs, T] in m) between robot centres; None with < 2 robots."""
+    if "pairs" in run.cache:
+        return run.cache["pairs"]
+    result = None
+    pos = positions(run)
+    if pos is not None and len(pos[1]) >= 2:
+        t, robots, p = pos
+        index = list(combinations(range(len(robots)), 2))
+        i, j = (np.array(k) for k in zip(*index))
+        distances = np.linalg.norm(p[i] - p[j], axis=2)
+        result = (t, [(robots[a], robots[b]) for a, b in index], distances)
+    run.cache["pairs"] = result
+    return result
+
+
+def cable_angles(run: Run) -> tuple[np.ndarray, list[str], np.ndarray] | None:
+    """(t, robots, angle of each cable from vertical [R, T] in deg); None without payload."""
+    if "cables" in run.cache:
+        return run.cache["cables"]
+    result = None
+    pos, payload = positions(run), payload_positions(run)
+    if pos is not None and payload is not None:
+        t, ip, iq = np.intersect1d(pos[0], payload[0], return_indices=True)
+        d = pos[2][:, ip, :] - payload[1][iq][None, :, :]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            cos = d[..., 2] / np.linalg.norm(d, axis=2)
+        result = (t, pos[1], np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
+    run.cache["cables"] = result
+    return result
+
+
+def allocated_forces(run: Run) -> dict[str, tuple[np.ndarray, np.ndarray]]:
+    """robot -> (t, mu [T, 3] in N): the command's mu_desired, else the allocation's own row."""
+    if "mu" in run.cache:
+        return run.cache["mu"]
+    out = {}
+    commands = robot_frames(run, "command")
+    for robot in run.robots:
+        for source in (commands.get(robot), lambda: run.allocated_rows(robot)):
+            if callable(source):
+                source = source()  # decoded only when the command cannot answer
+            if source is None:
+                continue
+            source = source.drop_duplicates("t", keep="last").sort_values("t")
+            mu = source[["mu_x", "mu_y", "mu_z"]].to_numpy()
+            keep = np.all(np.isfinite(mu), axis=1)
+            if keep.any():
+                out[robot] = (source["t"].to_numpy()[keep], mu[keep])
+                break
+    run.cache["mu"] = out
+    return out
+
+
+def violations(run: Run) -> dict[str, tuple[np.ndarray, np.ndarray]] | NotAvailable:
+    """robot -> (t, max over its half-spaces of (n . mu + offset) / |n| in N), given planes only."""
+    if run.hyperplane_mode == "auto":
+        return NotAvailable("auto planes")
+    planes = {r: run.hyperplanes(r) for r in run.robots}
+    if not any(planes.values()):
+        return NotAvailable("no planes in spec")
+    forces = allocated_forces(run)
+    if not forces:
+        return NotAvailable("no allocated cable forces")
+    out = {}
+    for robot, rows in planes.items():
+        if not rows or robot not in forces:
+            continue
+        t, mu = forces[robot]
+        normals = np.array([n / np.linalg.norm(n) for n, _ in rows])
+        offsets = np.array([a / np.linalg.norm(n) for n, a in rows])
+        out[robot] = (t, (mu @ normals.T + offsets).max(axis=1))
+    return out
+
+
+# ---------------------------------------------------------------------------------------------
+# metrics
+
+
+def _rms(x: np.ndarray) -> float:
+    return float(np.sqrt(np.mean(np.square(x))))
+
+
+def run_metrics(run: Run, settle: float = DEFAULT_SETTLE) -> dict:
+    """metric key -> value (float, int, str or NotAvailable), in METRICS order."""
+    m: dict = {}
+    m["status"] = _status(run)
+    m["duration_s"] = run.end_time
+    m.update(_tracking(run, settle))
+    m.update(_safety(run))
+    m.update(_constraints(run, settle))
+    m.update(_effort(run))
+    m.update(_qp(run))
+    return {metric.key: m.get(metric.key) for metric in METRICS}
+
+
+def _status(run: Run) -> str:
+    events = run.frames.get("events")
+    if events is not None:
+        exits = events[events["kind"] == "exit"]
+        if len(exits):
+            detail = exits["detail"].iloc[-1]
+            return str(detail.get("message") or detail.get("status") or "unknown")
+    return "cut short (truncated log)" if run.truncated else "unknown (no exit event)"
+
+
+def _tracking(run: Run, settle: float) -> dict:
+    keys = ("error_rms_cm", "error_max_cm", "error_rms_settled_cm", "error_max_settled_cm", "error_final_cm")
+    error = tracking_error(run)
+    if isinstance(error, NotAvailable):
+        return {"tracked": error, **{k: error for k in keys}}
+    tracked, t, e = error
+    finite = np.isfinite(e)  # a malformed sample must not turn the whole run into NaN
+    t, e = t[finite], e[finite]
+    out = {"tracked": tracked}
+    if not len(e):
+        return {**out, **{k: NotAvailable("no samples") for k in keys}}
+    out["error_rms_cm"] = 100 * _rms(e)
+    out["error_max_cm"] = 100 * float(np.max(e))
+    after = e[t >= settle]
+    if len(after):
+        out["error_rms_settled_cm"] = 100 * _rms(after)
+        out["error_max_settled_cm"] = 100 * float(np.max(after))
+    else:
+        short = NotAvailable(f"run shorter than the {settle:g} s settling time")
+        out["error_rms_settled_cm"] = out["error_max_settled_cm"] = short
+    out["error_final_cm"] = 100 * float(e[-1])
+    return out
+
+
+def _safety(run: Run) -> dict:
+    out = {"collision_distance_m": run.collision_distance}
+    pairs = pair_distances(run)
+    if pairs is None:
+        reason = NotAvailable("one robot" if len(run.robots) < 2 else "no robot states")
+        keys = ("min_distance_m", "closest_pair", "collisions", "first_collision", "collision_time_s")
+        return {**out, **dict.fromkeys(keys, reason)}
+    t, names, d = pairs
+    k, at = np.unravel_index(np.argmin(d), d.shape)
+    out["min_distance_m"] = float(d[k, at])
+    out["closest_pair"] = f"{names[k][0]}-{names[k][1]} at {t[at]:.2f} s"
+    contact = d < run.collision_distance
+    # a contact episode starts where a pair goes from apart to in contact (or starts so)
+    starts = contact[:, :1].sum() + (contact[:, 1:] & ~contact[:, :-1]).sum()
+    out["collisions"] = int(starts)
+    if contact.any():
+        first = int(np.argmax(contact.any(axis=0)))
+        k = int(np.argmax(contact[:, first]))
+        out["first_collision"] = f"{names[k][0]}-{names[k][1]} at {t[first]:.2f} s"
+    else:
+        out["first_collision"] = "none"
+    out["collision_time_s"] = float(contact.any(axis=0).sum() * _sample_interval(t))
+    return out
+
+
+def _sample_interval(t: np.ndarray) -> float:
+    return float(np.median(np.diff(t))) if len(t) > 1 else 0.0
+
+
+def _constraints(run: Run, settle: float) -> dict:
+    out: dict = {}
+    v = violations(run)
+    if isinstance(v, NotAvailable):
+        out["violation_max_mn"] = out["violation_share_pct"] = v
+    elif not v:
+        reason = NotAvailable("no allocated forces of robots with hyperplanes")
+        out["violation_max_mn"] = out["violation_share_pct"] = reason
+    else:
+        values = np.concatenate([x for _, x in v.values()])
+        out["violation_max_mn"] = 1e3 * float(np.max(values))
+        out["violation_share_pct"] = 100.0 * float(np.mean(values > VIOLATION_TOLERANCE))
+    out["separation_min_deg"] = _separation(run)
+    cables = cable_angles(run)
+    if cables is None:
+        reason = NotAvailable("no payload" if not run.has_payload else "no payload or robot states")
+        out["cable_angle_settled_deg"] = out["cable_angle_max_deg"] = reason
+    else:
+        t, _, angles = cables
+        out["cable_angle_max_deg"] = float(np.nanmax(angles))
+        after = angles[:, t >= settle]
+        out["cable_angle_settled_deg"] = (
+            float(np.nanmean(after)) if after.size else NotAvailable(f"run shorter than the {settle:g} s settling time")
+        )
+    return out
+
+
+def _separation(run: Run):
+    """Smallest angle between two robots' allocated cable forces over the run, deg."""
+    forces = allocated_forces(run)
+    if len(run.robots) < 2:
+        return NotAvailable("one robot")
+    if len(forces) < 2:
+        return NotAvailable("no allocated cable forces")
+    robots = list(forces)
+    t = reduce(np.intersect1d, [forces[r][0] for r in robots])
+    if not len(t):
+        return NotAvailable("no common samples")
+    units = []
+    for r in robots:
+        tr, mu = forces[r]
+        mu = mu[np.searchsorted(tr, t)]
+        with np.errstate(invalid="ignore", divide="ignore"):
+            units.append(mu / np.linalg.norm(mu, axis=1, keepdims=True))
+    smallest = math.inf
+    for a, b in combinations(range(len(units)), 2):
+        cos = np.clip(np.sum(units[a] * units[b], axis=1), -1.0, 1.0)
+        smallest = min(smallest, float(np.nanmin(np.degrees(np.arccos(cos)))))
+    return smallest
+
+
+def _effort(run: Run) -> dict:
+    commands = robot_frames(run, "command")
+    out: dict = {}
+    if run.robots:
+        out["thrust_limit_n"] = min(4.0 * run.max_motor_force(r) for r in run.robots)
+    if not commands:
+        reason = NotAvailable("no commands")
+        return {**out, "thrust_peak_n": reason, "saturation_pct": reason}
+    out["thrust_peak_n"] = float(max(np.nanmax(g["thrust"].to_numpy()) for g in commands.values()))
+    saturated = sum(int(_saturated(run, r, g).sum()) for r, g in commands.items())
+    out["saturation_pct"] = 100.0 * saturated / sum(len(g) for g in commands.values())
+    return out
+
+
+def _saturated(run: Run, robot: str, commands: pd.DataFrame) -> np.ndarray:
+    """Per command sample: is any motor at 0 or at max_motor_force?"""
+    top = run.max_motor_force(robot)
+    tolerance = 1e-6 * top  # float32 firmware logs round 0.12 to 0.11999999731779099
+    f = commands[["f1", "f2", "f3", "f4"]].to_numpy()
+    return np.any((f <= tolerance) | (f >= top - tolerance), axis=1)
+
+
+def _qp_rows(run: Run) -> pd.DataFrame | None:
+    frame = run.frames.get("allocation")
+    if frame is None:
+        return None
+    rows = frame[frame["method"] == "qp"]
+    return rows if len(rows) else None
+
+
+def _qp(run: Run) -> dict:
+    keys = ("qp_solve_median_us", "qp_solve_p99_us", "qp_solve_max_us", "qp_failures")
+    rows = _qp_rows(run)
+    if rows is None:
+        reason = "no allocations" if run.frames.get("allocation") is None else run.allocation.replace("_", "-")
+        return dict.fromkeys(keys, NotAvailable(reason))
+    times = rows["solve_time_us"].to_numpy()
+    times = times[np.isfinite(times)]
+    out: dict = {}
+    if len(times):
+        out["qp_solve_median_us"] = float(np.median(times))
+        out["qp_solve_p99_us"] = float(np.percentile(times, 99))
+        out["qp_solve_max_us"] = float(np.max(times))
+    else:
+        out.update(dict.fromkeys(keys[:3], NotAvailable("no solve times")))
+    # qp_failure events are written at the control rate, the allocation topic at the log rate
+    events = run.frames.get("events")
+    failures = int((events["kind"] == "qp_failure").sum()) if events is not None else 0
+    out["qp_failures"] = failures if failures else int((rows["status"] != "solved").sum())
+    return out
+
+
+def robot_table(run: Run, settle: float = DEFAULT_SETTLE) -> pd.DataFrame:
+    """One row per robot: ROBOT_COLUMNS (values may be NotAvailable)."""
+    rows = {r: {} for r in run.robots}
+    pairs = pair_distances(run)
+    if pairs is not None:
+        _, names, d = pairs
+        closest = d.min(axis=1)
+        for (a, b), value in zip(names, closest):
+            for r in (a, b):
+                rows[r]["min_distance_m"] = min(rows[r].get("min_distance_m", math.inf), float(value))
+    cables = cable_angles(run)
+    if cables is not None:
+        t, robots, angles = cables
+        for r, a in zip(robots, angles):
+            rows[r]["cable_angle_max_deg"] = float(np.nanmax(a))
+            after = a[t >= settle]
+            if len(after):
+                rows[r]["cable_angle_settled_deg"] = float(np.nanmean(after))
+    v = violations(run)
+    if not isinstance(v, NotAvailable):
+        for r, (_, values) in v.items():
+            rows[r]["violation_max_mn"] = 1e3 * float(np.max(values))
+    for r, g in robot_frames(run, "command").items():
+        rows[r]["thrust_peak_n"] = float(np.nanmax(g["thrust"].to_numpy()))
+        rows[r]["saturation_pct"] = 100.0 * float(_saturated(run, r, g).mean())
+    qp = _qp_rows(run)
+    if qp is not None:
+        for r, g in qp.groupby("robot", sort=False):
+            times = g["solve_time_us"].to_numpy()
+            if np.isfinite(times).any():
+                rows[str(r)]["qp_solve_median_us"] = float(np.nanmedian(times))
+    frame = pd.DataFrame.from_dict(rows, orient="index", columns=[c.key for c in ROBOT_COLUMNS])
+    frame.index.name = "robot"
+    return frame.astype(object).where(frame.notna(), None)

@@ -1,0 +1,259 @@
+"""The team as a Foxglove 3D scene: one `foxglove.SceneUpdate` (JSON flavour) per call.
+
+Everything is in the frame "world" (m). What is drawn:
+  * each robot: a translucent sphere whose diameter is the collision distance (two spheres
+    touch exactly when the robots collide), an arrow along its body z axis whose length grows
+    with the commanded thrust (full length = 4 * max_motor_force), its cable to the payload
+    and its name;
+  * the payload (grey sphere) and the reference (small green sphere);
+  * each robot's given hyperplanes, as translucent squares through the payload: the QP keeps
+    the robot's cable force, and so its cable, on the side the normal points away from.
+    Offsets are not drawn (they are in N, the plane is drawn in m); automatic hyperplanes
+    change every tick and are not drawn.
+
+The log layer writes these dicts as they are (`LogWriter.scene`); this module knows nothing
+about the simulator, so the flight code can draw the same scene from measured states.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Sequence
+
+SCENE_RATE = 30.0  # Hz: smooth playback, about 2 % of a 2-robot sim log's size
+FRAME = "world"
+
+# Matplotlib's tab10, so the scene and the report's plots colour robots alike.
+PALETTE = (
+    (0.122, 0.467, 0.706),
+    (1.000, 0.498, 0.055),
+    (0.173, 0.627, 0.173),
+    (0.839, 0.153, 0.157),
+    (0.580, 0.404, 0.741),
+    (0.549, 0.337, 0.294),
+    (0.890, 0.467, 0.761),
+    (0.498, 0.498, 0.498),
+    (0.737, 0.741, 0.133),
+    (0.090, 0.745, 0.812),
+)
+
+PAYLOAD_DIAMETER = 0.05  # m, drawn size only
+REFERENCE_DIAMETER = 0.03  # m
+CABLE_THICKNESS = 0.004  # m
+ARROW_LENGTH = 0.25  # m at full thrust
+LABEL_SIZE = 14.0  # px
+LINE_STRIP, LINE_LOOP = 0, 1
+
+_S = math.sqrt(0.5)
+_IDENTITY = {"x": 0.0, "y": 0.0, "z": 0.0, "w": 1.0}
+_ORIGIN_POSE = {"position": {"x": 0.0, "y": 0.0, "z": 0.0}, "orientation": _IDENTITY}
+_ZERO_DURATION = {"sec": 0, "nsec": 0}  # lifetime zero: shown until replaced by the same id
+_NONE: list = []  # shared empty primitive list; only ever serialised, never mutated
+
+
+def color(rgb: Sequence[float], alpha: float = 1.0) -> dict:
+    return {"r": rgb[0], "g": rgb[1], "b": rgb[2], "a": alpha}
+
+
+def robot_color(index: int) -> tuple[float, float, float]:
+    return PALETTE[index % len(PALETTE)]
+
+
+# Drawn coordinates are rounded to 10 um: full doubles would make the scene most of the log.
+def _xyz(p: Sequence[float]) -> dict:
+    return {"x": round(p[0], 5), "y": round(p[1], 5), "z": round(p[2], 5)}
+
+
+def _pose(p: Sequence[float], q: dict = _IDENTITY) -> dict:
+    return {"position": {"x": round(p[0], 5), "y": round(p[1], 5), "z": round(p[2], 5)}, "orientation": q}
+
+
+def _sphere(p: Sequence[float], diameter: float, rgba: dict) -> dict:
+    return {"pose": _pose(p), "size": {"x": diameter, "y": diameter, "z": diameter}, "color": rgba}
+
+
+def _line(points: list[dict], thickness: float, rgba: dict, kind: int = LINE_STRIP) -> dict:
+    return {
+        "type": kind,
+        "pose": _ORIGIN_POSE,
+        "thickness": thickness,
+        "scale_invariant": False,
+        "points": points,
+        "color": rgba,
+        "colors": _NONE,
+        "indices": _NONE,
+    }
+
+
+def _entity(stamp: dict, entity_id: str, **primitives: list) -> dict:
+    return {
+        "timestamp": stamp,
+        "frame_id": FRAME,
+        "id": entity_id,
+        "lifetime": _ZERO_DURATION,
+        "frame_locked": False,
+        "metadata": _NONE,
+        "arrows": primitives.get("arrows", _NONE),
+        "cubes": _NONE,
+        "spheres": primitives.get("spheres", _NONE),
+        "cylinders": _NONE,
+        "lines": primitives.get("lines", _NONE),
+        "triangles": primitives.get("triangles", _NONE),
+        "texts": primitives.get("texts", _NONE),
+        "models": _NONE,
+    }
+
+
+def thrust_axis_quaternion(q: Sequence[float]) -> dict:
+    """Orientation that points a Foxglove arrow (drawn along its x axis) along body z.
+
+    q is the body attitude [x, y, z, w]; the result is q * R_y(-90 deg).
+    """
+    x, y, z, w = q
+    return {
+        "x": round(_S * (x + z), 6),
+        "y": round(_S * (y - w), 6),
+        "z": round(_S * (z - x), 6),
+        "w": round(_S * (w + y), 6),
+    }
+
+
+def plane_square(center: Sequence[float], normal: Sequence[float], size: float) -> list[tuple]:
+    """Corners of a size x size square in the plane through `center` with `normal`.
+
+    The square hangs upward from `center` (robots fly above the payload): one edge passes
+    through `center`, the opposite edge is `size` further along the plane's steepest uphill
+    direction.
+    """
+    n = _unit(normal)
+    up = (-n[2] * n[0], -n[2] * n[1], 1.0 - n[2] * n[2])  # e_z minus its normal part
+    if math.sqrt(up[0] ** 2 + up[1] ** 2 + up[2] ** 2) < 1e-6:
+        up = (1.0 - n[0] * n[0], -n[0] * n[1], -n[0] * n[2])  # horizontal plane: use e_x
+    up = _unit(up)
+    side = (n[1] * up[2] - n[2] * up[1], n[2] * up[0] - n[0] * up[2], n[0] * up[1] - n[1] * up[0])
+    h = 0.5 * size
+    return [
+        tuple(c + a * h * s + b * size * u for c, s, u in zip(center, side, up))
+        for a, b in ((-1, 0), (1, 0), (1, 1), (-1, 1))
+    ]
+
+
+def _unit(v: Sequence[float]) -> tuple[float, float, float]:
+    norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
+    return (v[0] / norm, v[1] / norm, v[2] / norm)
+
+
+class SceneBuilder:
+    """Builds the scene of one team; set up once per run, `update` called at SCENE_RATE."""
+
+    def __init__(
+        self,
+        robots: Sequence[str],
+        *,
+        collision_distance: float,
+        max_thrust: Sequence[float],
+        cable_lengths: Sequence[float] | None = None,
+        hyperplanes: Sequence[Sequence[Sequence[float]]] | None = None,
+    ):
+        """hyperplanes[i]: normals of robot i's half-spaces (drawn only with a payload)."""
+        self.robots = list(robots)
+        self.collision_distance = collision_distance
+        self.max_thrust = list(max_thrust)
+        self.cable_lengths = list(cable_lengths) if cable_lengths is not None else [1.0] * len(robots)
+        n = len(self.robots)
+        self._body = [color(robot_color(i), 0.45) for i in range(n)]
+        self._solid = [color(robot_color(i)) for i in range(n)]
+        self._plane_fill = [color(robot_color(i), 0.18) for i in range(n)]
+        self._plane_edge = [color(robot_color(i), 0.7) for i in range(n)]
+        self._cable = color((0.15, 0.15, 0.15), 0.9)
+        self._payload = color((0.35, 0.35, 0.35))
+        self._reference = color((0.1, 0.75, 0.2), 0.6)
+        self._white = color((1.0, 1.0, 1.0))
+        self._ids = [f"robot/{name}" for name in self.robots]
+        # the squares move with the payload only: their corners relative to it are fixed
+        self._planes = [
+            (i, plane_square((0.0, 0.0, 0.0), normal, self.cable_lengths[i]))
+            for i, normals in enumerate(hyperplanes or ())
+            for normal in normals
+        ]
+
+    @classmethod
+    def from_experiment(cls, exp) -> "SceneBuilder":
+        """From a validated spec: given hyperplanes are drawn, automatic ones are not."""
+        given = exp.controller.qp.hyperplanes == "given"
+        return cls(
+            [r.name for r in exp.robots],
+            collision_distance=exp.collision_distance,
+            max_thrust=[4.0 * r.max_motor_force for r in exp.robots],
+            cable_lengths=[r.cable.length if r.cable is not None else 1.0 for r in exp.robots],
+            hyperplanes=[[h.normal for h in r.hyperplanes] if given else [] for r in exp.robots],
+        )
+
+    def update(
+        self,
+        t_ns: int,
+        payload: Sequence[float] | None,
+        robots: Sequence[Sequence[float]],
+        attitudes: Sequence[Sequence[float]],
+        thrusts: Sequence[float],
+        reference: Sequence[float] | None,
+    ) -> dict:
+        """The SceneUpdate at time t_ns (ns): positions in m, attitudes [x, y, z, w], thrusts in N."""
+        stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
+        entities = []
+        d = self.collision_distance
+        size = {"x": d, "y": d, "z": d}
+        # shared position dicts: each point is rounded once however many primitives use it
+        at_payload = _xyz(payload) if payload is not None else None
+        for i, (name, p, q, thrust) in enumerate(zip(self.robots, robots, attitudes, thrusts)):
+            at = _xyz(p)
+            share = min(max(thrust / self.max_thrust[i], 0.0), 1.0)
+            arrow = {
+                "pose": {"position": at, "orientation": thrust_axis_quaternion(q)},
+                "shaft_length": round(ARROW_LENGTH * share, 4),
+                "shaft_diameter": 0.008,
+                "head_length": 0.025,
+                "head_diameter": 0.02,
+                "color": self._solid[i],
+            }
+            label = {
+                "pose": {"position": {**at, "z": round(p[2] + 0.6 * d + 0.03, 5)}, "orientation": _IDENTITY},
+                "billboard": True,
+                "font_size": LABEL_SIZE,
+                "scale_invariant": True,
+                "color": self._white,
+                "text": name,
+            }
+            sphere = {"pose": {"position": at, "orientation": _IDENTITY}, "size": size, "color": self._body[i]}
+            lines = _NONE
+            if at_payload is not None:
+                lines = [_line([at, at_payload], CABLE_THICKNESS, self._cable)]
+            entities.append(
+                _entity(stamp, self._ids[i], spheres=[sphere], arrows=[arrow], lines=lines, texts=[label])
+            )
+        if payload is not None:
+            entities.append(_entity(stamp, "payload", spheres=[_sphere(payload, PAYLOAD_DIAMETER, self._payload)]))
+            if self._planes:
+                entities.append(self._hyperplanes(stamp, payload))
+        if reference is not None:
+            entities.append(
+                _entity(stamp, "reference", spheres=[_sphere(reference, REFERENCE_DIAMETER, self._reference)])
+            )
+        return {"deletions": _NONE, "entities": entities}
+
+    def _hyperplanes(self, stamp: dict, payload: Sequence[float]) -> dict:
+        triangles, lines = [], []
+        x, y, z = payload
+        for i, corners in self._planes:
+            a, b, c, e = (_xyz((x + cx, y + cy, z + cz)) for cx, cy, cz in corners)
+            triangles.append(
+                {
+                    "pose": _ORIGIN_POSE,
+                    "points": [a, b, c, a, c, e],
+                    "color": self._plane_fill[i],
+                    "colors": _NONE,
+                    "indices": _NONE,
+                }
+            )
+            lines.append(_line([a, b, c, e], 0.003, self._plane_edge[i], LINE_LOOP))
+        return _entity(stamp, "hyperplanes", triangles=triangles, lines=lines)
