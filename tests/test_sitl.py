@@ -1,0 +1,488 @@
+"""`cabletrans sitl` end to end: a subprocess serves the team on random local UDP ports and
+the real cflib (UDP driver, Swarm, SyncCrazyflie, LogConfig, param.set_value) flies it.
+
+Timing behaviour (log periods, the 0.5 s / 2 s watchdog) is checked with generous margins;
+speed belongs to bench/bench_sitl.py.
+"""
+
+import math
+import os
+import queue
+import random
+import signal
+import socket
+import statistics
+import subprocess
+import sys
+import threading
+import time
+from contextlib import contextmanager
+from pathlib import Path
+
+import cflib.crtp
+import pytest
+from cflib.crazyflie.log import LogConfig
+from cflib.crazyflie.swarm import CachedCfFactory, Swarm
+
+from cabletrans_cli.log import read_log
+from cabletrans_cli.sitl import crtp
+from cabletrans_cli.sitl.mocap import MocapClient
+from cabletrans_cli.sitl.vars import load_table
+
+ROOT = Path(__file__).resolve().parent.parent
+SPEC = ROOT / "experiments" / "paper_hover_qp.yaml"
+
+cflib.crtp.init_drivers()
+
+
+# -- helpers ------------------------------------------------------------------------------
+
+
+def free_base_port(robots: int) -> int:
+    """A base port with itself, the robots' ports and the mocap port (base - 1) free."""
+    for _ in range(100):
+        base = random.randrange(20000, 60000)
+        sockets = []
+        try:
+            for port in range(base - 1, base + robots):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sockets.append(s)
+                s.bind(("127.0.0.1", port))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in sockets:
+                s.close()
+    raise RuntimeError("no free UDP ports")
+
+
+class Sitl:
+    def __init__(self, proc, base, robots, log_path):
+        self.proc = proc
+        self.base = base
+        self.uris = [f"udp://127.0.0.1:{base + i}" for i in range(robots)]
+        self.mocap_port = base - 1
+        self.log_path = log_path
+        self.output = ""
+
+
+@contextmanager
+def sitl(spec, tmp_path, *args, robots=2):
+    base = free_base_port(robots)
+    log_path = tmp_path / "sitl.mcap"
+    env = {**os.environ, "COLUMNS": "200"}
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "cabletrans_cli", "sitl", str(spec), "--port", str(base), "--out", str(log_path), *args],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,
+        text=True,
+        cwd=tmp_path,
+        env=env,
+    )
+    lines: queue.Queue = queue.Queue()
+    threading.Thread(target=lambda: [lines.put(line) for line in proc.stdout], daemon=True).start()
+    seen = []
+    deadline = time.monotonic() + 30
+    while True:
+        try:
+            line = lines.get(timeout=max(0.01, deadline - time.monotonic()))
+        except queue.Empty:
+            proc.kill()
+            pytest.fail("the SITL did not get ready: " + "".join(seen))
+        seen.append(line)
+        if line.startswith("ready"):
+            break
+    server = Sitl(proc, base, robots, log_path)
+    try:
+        yield server
+    finally:
+        if proc.poll() is None:
+            proc.send_signal(signal.SIGINT)
+        try:
+            proc.wait(timeout=20)
+        except subprocess.TimeoutExpired:
+            proc.kill()
+            proc.wait()
+        time.sleep(0.05)
+        rest = []
+        while not lines.empty():
+            rest.append(lines.get())
+        server.output = "".join(seen + rest)
+
+
+def within(seconds, func, *args):
+    """Run a blocking cflib call with a deadline (open_link has none of its own)."""
+    result, error = [], []
+
+    def target():
+        try:
+            result.append(func(*args))
+        except BaseException as exc:  # noqa: BLE001 - handed to the test thread
+            error.append(exc)
+
+    thread = threading.Thread(target=target, daemon=True)
+    thread.start()
+    thread.join(seconds)
+    if thread.is_alive():
+        pytest.fail(f"{getattr(func, '__name__', func)} did not return within {seconds} s")
+    if error:
+        raise error[0]
+    return result[0] if result else None
+
+
+@contextmanager
+def swarm_of(uris, cache):
+    swarm = Swarm(uris, factory=CachedCfFactory(rw_cache=str(cache)))
+    within(30, swarm.open_links)
+    try:
+        scfs = []
+        swarm.sequential(scfs.append)  # spec order: the swarm keeps the URIs' order
+        for scf in scfs:
+            within(30, scf.wait_for_params)
+        yield scfs
+    finally:
+        within(30, swarm.close_links)
+
+
+class Recorder:
+    """One log block per robot; samples as (log timestamp ms, wall time, values)."""
+
+    def __init__(self, scfs, variables, period_ms, name="rec"):
+        self.samples = {scf.cf.link_uri: [] for scf in scfs}
+        self.lock = threading.Lock()
+        self.configs = []
+        for scf in scfs:
+            config = LogConfig(name, period_ms)
+            for variable in variables:
+                if isinstance(variable, tuple):
+                    config.add_variable(*variable)
+                else:
+                    config.add_variable(variable, "float")
+            scf.cf.log.add_config(config)
+            config.data_received_cb.add_callback(self._callback(scf.cf.link_uri))
+            config.start()
+            self.configs.append(config)
+
+    def _callback(self, uri):
+        def store(timestamp, data, config):
+            with self.lock:
+                self.samples[uri].append((timestamp, time.monotonic(), dict(data)))
+
+        return store
+
+    def last(self, uri) -> dict:
+        with self.lock:
+            return self.samples[uri][-1][2]
+
+    def since(self, uri, wall: float) -> list:
+        with self.lock:
+            return [s for s in self.samples[uri] if s[1] >= wall]
+
+    def stop(self):
+        for config in self.configs:
+            config.stop()
+
+
+def position(values, prefix="stateEstimate.", names=("x", "y", "z")):
+    return tuple(values[prefix + n] for n in names)
+
+
+def payload(values):
+    return position(values, "ctrlPayload.", ("px", "py", "pz"))
+
+
+def cable_angle(robot, load) -> float:
+    """deg from vertical of the cable from the payload up to the robot."""
+    d = [r - p for r, p in zip(robot, load)]
+    return math.degrees(math.acos(d[2] / math.hypot(*d)))
+
+
+def mean_recent(rec, uri, seconds, of):
+    """Mean of of(values) over the last `seconds` of samples: the payload's lightly damped
+    sideways swing (a property of the controller, also in `cabletrans sim`) averages out."""
+    recent = rec.since(uri, time.monotonic() - seconds)
+    points = [of(s[2]) for s in recent]
+    return tuple(statistics.fmean(c) for c in zip(*points))
+
+
+def wait_until(predicate, seconds, step=0.05):
+    deadline = time.monotonic() + seconds
+    while time.monotonic() < deadline:
+        if predicate():
+            return True
+        time.sleep(step)
+    return predicate()
+
+
+# -- the seed's team through cflib ----------------------------------------------------------
+
+
+def test_cflib_reads_writes_logs_and_flies_the_seed_team(tmp_path):
+    table = load_table()
+    with sitl(SPEC, tmp_path) as server:
+        with swarm_of(server.uris, tmp_path / "cache") as (cf1, cf2):
+            # the TOCs cflib fetched are exactly the table's
+            for scf in (cf1, cf2):
+                params = {f"{g}.{n}" for g, names in scf.cf.param.toc.toc.items() for n in names}
+                logs = {f"{g}.{n}" for g, names in scf.cf.log.toc.toc.items() for n in names}
+                assert params == {p.full_name for p in table.params}
+                assert logs == {v.full_name for v in table.logs}
+            # the spec's values, as if uploaded
+            assert float(cf1.cf.param.get_value("ctrlPayload.massP")) == pytest.approx(0.010)
+            assert [int(s.cf.param.get_value("ctrlPayload.index")) for s in (cf1, cf2)] == [0, 1]
+            assert float(cf2.cf.param.get_value("ctrlPlanes.r1h0y")) == pytest.approx(0.1091)
+            assert int(cf1.cf.param.get_value("ctrlPlanes.n0")) == 1
+            assert int(cf1.cf.param.get_value("stabilizer.controller")) == 0
+
+            # a write, then a fresh read from the robot
+            updates = queue.Queue()
+            cf1.cf.param.add_update_callback(group="ctrlPayload", name="kqx", cb=lambda n, v: updates.put(v))
+            cf1.cf.param.set_value("ctrlPayload.kqx", 18.5)
+            assert float(updates.get(timeout=5)) == 18.5
+            cf1.cf.param.request_param_update("ctrlPayload.kqx")
+            assert float(updates.get(timeout=5)) == 18.5
+            # outside the table's limits: refused, the answer shows the value in force
+            cf1.cf.param.add_update_callback(group="ctrlPayload", name="massP", cb=lambda n, v: updates.put(v))
+            cf1.cf.param.set_value("ctrlPayload.massP", -1.0)
+            assert float(updates.get(timeout=5)) == pytest.approx(0.010)
+            with pytest.raises(AttributeError):  # read-only: cflib refuses before sending
+                cf1.cf.param.set_value("ctrlRobot.dt", 0.01)
+
+            # log blocks at the requested period: 6 floats = 24 bytes, 20 ms
+            rec = Recorder([cf1, cf2], ["stateEstimate.x", "stateEstimate.y", "stateEstimate.z",
+                                        "ctrlPayload.px", "ctrlPayload.py", "ctrlPayload.pz"], 20)
+            status = Recorder([cf1, cf2], ["pm.vbat", ("ctOut.mode", "uint8_t"), ("supervisor.info", "uint16_t"),
+                                           ("sitl.extPos", "uint32_t")], 100, "status")
+            time.sleep(1.2)
+            for uri in server.uris:
+                samples = rec.since(uri, 0.0)
+                assert 40 <= len(samples) <= 75
+                steps = [b[0] - a[0] for a, b in zip(samples, samples[1:])]
+                assert statistics.median(steps) == 20
+                assert sum(abs(s - 20) <= 2 for s in steps) >= 0.9 * len(steps)
+                values = status.last(uri)
+                assert 3.0 < values["pm.vbat"] <= 4.2
+                assert values["ctOut.mode"] == 1  # the single-robot controller
+                assert values["supervisor.info"] & (1 << 3)  # can fly
+            start = [position(rec.last(u)) for u in server.uris]
+            assert start[0][1] > 0.3 > -0.3 > start[1][1]  # cf1 on +y, cf2 on -y
+
+            # external positions are accepted and counted
+            for k in range(20):
+                cf1.cf.extpos.send_extpos(0.1, 0.2, 0.3 + k)
+            assert wait_until(lambda: status.last(server.uris[0])["sitl.extPos"] == 20, 3)
+
+            # the high-level commander moves the robots (single-robot controllers)
+            for scf in (cf1, cf2):
+                scf.cf.high_level_commander.go_to(0.2, 0.0, 0.1, 0.0, 1.5, relative=True)
+            time.sleep(3.0)
+            moved = [position(rec.last(u)) for u in server.uris]
+            for before, after in zip(start, moved):
+                assert [a - b for a, b in zip(after, before)] == pytest.approx([0.2, 0.0, 0.1], abs=0.05)
+
+            # the payload controller: the seed's QP hover
+            for scf in (cf1, cf2):
+                scf.cf.param.set_value("stabilizer.controller", 5)
+            time.sleep(4.0)
+            r1, r2 = (mean_recent(rec, u, 1.0, position) for u in server.uris)
+            load = mean_recent(rec, server.uris[0], 1.0, payload)
+            assert mean_recent(rec, server.uris[1], 1.0, payload) == pytest.approx(load, abs=0.01)
+            assert cable_angle(r1, load) == pytest.approx(20.0, abs=2.0)
+            assert cable_angle(r2, load) == pytest.approx(20.0, abs=2.0)
+            assert r1[1] - load[1] > 0.25 and r2[1] - load[1] < -0.25  # opposite sides
+            assert math.dist(r1, r2) == pytest.approx(0.68, abs=0.05)
+            assert status.last(server.uris[0])["ctOut.mode"] == 2
+
+            # now setpoints are the payload's reference
+            for scf in (cf1, cf2):
+                scf.cf.high_level_commander.go_to(0.0, 0.0, 0.3, 0.0, 2.0, relative=True)
+            time.sleep(3.5)
+            lifted = mean_recent(rec, server.uris[0], 1.0, payload)
+            assert lifted[2] - load[2] == pytest.approx(0.3, abs=0.02)
+            assert math.dist(lifted[:2], load[:2]) < 0.05
+            r1 = mean_recent(rec, server.uris[0], 1.0, position)
+            assert cable_angle(r1, lifted) == pytest.approx(20.0, abs=2.0)
+            rec.stop()
+            status.stop()
+    assert server.proc.returncode == 130
+    log = read_log(server.log_path)
+    assert log.metadata["mode"] == "sitl" and not log.truncated
+    kinds = [(m["kind"], m["detail"].get("robot")) for _, m in log.messages("/events")]
+    assert ("controller_switch", "cf1") in kinds and ("controller_switch", "cf2") in kinds
+    assert {"/robots/cf1/allocation", "/payload/reference", "/payload/state"} <= log.topics()
+    solved = [m for _, m in log.messages("/robots/cf2/allocation")]
+    assert solved and all(m["method"] == "qp" for m in solved)
+    # `cabletrans report` reads a SITL log like a simulation's
+    done = subprocess.run(
+        [sys.executable, "-m", "cabletrans_cli", "report", str(server.log_path), "--out", str(tmp_path / "report")],
+        capture_output=True, text=True, timeout=120,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert (tmp_path / "report" / "report.html").exists()
+
+
+# -- watchdog and emergency stop ------------------------------------------------------------
+
+
+PAIR = """
+name: sitl_pair
+robots:
+  - {name: a, position: [0, 0, 1]}
+  - {name: b, position: [1, 0, 1]}
+reference: {type: hover, position: [0, 0, 1]}
+"""
+
+
+def test_emergency_stop_and_the_setpoint_watchdog_stop_the_motors(tmp_path):
+    spec = tmp_path / "pair.yaml"
+    spec.write_text(PAIR)
+    with sitl(spec, tmp_path) as server:
+        ua, ub = server.uris
+        with swarm_of(server.uris, tmp_path / "cache") as (a, b):
+            rec = Recorder([a, b], [("ctOut.mode", "uint8_t"), "ctOut.thrust", "stateEstimate.z",
+                                    "stateEstimate.vz", ("motor.m1", "uint32_t"), ("supervisor.info", "uint16_t")], 10)
+            time.sleep(0.5)
+            assert rec.last(ua)["ctOut.mode"] == rec.last(ub)["ctOut.mode"] == 1
+
+            # robot a: emergency stop, then setpoints that must not restart it
+            stop_time = time.monotonic()
+            a.cf.supervisor.send_emergency_stop()
+            # robot b: a second of streamed position setpoints, then silence
+            for _ in range(50):
+                b.cf.commander.send_position_setpoint(1.0, 0.0, 1.0, 0.0)
+                a.cf.commander.send_position_setpoint(0.0, 0.0, 1.0, 0.0)
+                time.sleep(0.02)
+            silence = time.monotonic()
+            time.sleep(3.0)
+
+            after_stop = rec.since(ua, stop_time + 0.3)
+            assert after_stop and all(s[2]["ctOut.mode"] == 0 for s in after_stop)
+            assert all(s[2]["motor.m1"] == 0 and s[2]["ctOut.thrust"] == 0.0 for s in after_stop)
+            assert all(s[2]["supervisor.info"] & (1 << 6) for s in after_stop)  # locked
+            z = [s[2]["stateEstimate.z"] for s in after_stop]
+            assert z[0] - min(z) > 0.5 and min(s[2]["stateEstimate.vz"] for s in after_stop) < -2.0  # it falls
+
+            streamed = rec.since(ub, stop_time + 0.3)
+            assert all(s[2]["ctOut.mode"] == 1 for s in streamed if s[1] < silence)
+            level = [s for s in streamed if s[2]["ctOut.mode"] == 3]
+            off = [s for s in streamed if s[2]["ctOut.mode"] == 0]
+            assert level and off
+            assert 0.35 <= level[0][1] - silence <= 1.0
+            assert 1.8 <= off[0][1] - silence <= 2.8
+            # level hover: the attitude loop with hover thrust (0.034 kg * 9.81 m/s^2)
+            assert statistics.median(s[2]["ctOut.thrust"] for s in level) == pytest.approx(0.3335, rel=0.05)
+            assert all(s[2]["motor.m1"] == 0 for s in off)
+            rec.stop()
+    log = read_log(server.log_path)
+    events = [(m["kind"], m["detail"]) for _, m in log.messages("/events")]
+    assert ("emergency_stop", "a") in [(k, d.get("robot")) for k, d in events]
+    actions = [d["action"] for k, d in events if k == "watchdog" and d["robot"] == "b"]
+    assert actions[:2] == ["level", "motors_off"]
+
+
+# -- a lossy link, garbage, the mocap stream -------------------------------------------------
+
+
+def test_lossy_link_garbage_and_the_mocap_stream(tmp_path):
+    with sitl(SPEC, tmp_path, "--drop", "0.25", "--seed", "7") as server:
+        u1 = server.uris[0]
+        # malformed and unknown datagrams from a stranger: counted, ignored, the link survives
+        garbage = [
+            b"",
+            bytes(64),
+            bytes([0x1C, 1, 2, 3]),  # port 1 is not used
+            crtp.Packet(crtp.PARAM, crtp.PARAM_WRITE, b"\x01").encode(),
+            crtp.Packet(crtp.LOG, crtp.LOG_SETTINGS, bytes([crtp.LOG_CREATE_V2, 9, 7])).encode(),
+            crtp.Packet(crtp.HIGH_LEVEL, 0, bytes([crtp.HL_GO_TO_2])).encode(),
+            crtp.Packet(crtp.GENERIC_COMMANDER, 1, bytes([7])).encode(),
+        ]
+        with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as stranger:
+            for datagram in garbage:
+                stranger.sendto(datagram, ("127.0.0.1", server.base))
+        with swarm_of(server.uris, tmp_path / "cache") as (cf1, cf2):
+            rec = Recorder([cf1], ["stateEstimate.z", ("ctOut.mode", "uint8_t"), ("sitl.badPk", "uint32_t"),
+                                   ("sitl.dropped", "uint32_t")], 10)
+            started = time.monotonic()
+            # a setpoint stream that loses a quarter of its packets still holds the robot
+            for _ in range(100):
+                cf1.cf.commander.send_position_setpoint(0.0, 0.5, 0.7, 0.0)
+                time.sleep(0.02)
+            samples = rec.since(u1, started + 0.5)
+            rec.stop()
+            assert 0.55 * 150 <= len(samples) <= 0.9 * 150  # 1.5 s at 100 Hz, a quarter lost
+            steps = [b[0] - a[0] for a, b in zip(samples, samples[1:])]
+            assert all(s % 10 == 0 and s > 0 for s in steps) and max(steps) >= 20
+            assert all(s[2]["ctOut.mode"] == 1 for s in samples)  # never the watchdog
+            last = samples[-1][2]
+            assert last["sitl.badPk"] == len(garbage)
+            assert last["sitl.dropped"] > 0
+
+        with MocapClient(server.mocap_port) as mocap:
+            answer = mocap.subscribe()
+            assert answer["ok"] and answer["robots"] == ["cf1", "cf2"] and answer["rate_hz"] == 100
+            frames = [mocap.frame(timeout=1.0) for _ in range(30)]
+            seqs = [f["seq"] for f in frames]
+            assert seqs == list(range(seqs[0], seqs[0] + 30))
+            assert statistics.median(b["t"] - a["t"] for a, b in zip(frames, frames[1:])) == pytest.approx(0.01)
+            frame = frames[-1]
+            assert set(frame["robots"]) == {"cf1", "cf2"} and len(frame["payload"]["position"]) == 3
+            assert len(frame["robots"]["cf1"]["orientation"]) == 4
+            # a pause with a duration, then one until resume (for fault tests of the flight command)
+            assert mocap.pause(0.3)["ok"]
+            paused_at = frames[-1]["t"]
+            assert mocap.frame(timeout=2.0)["t"] >= paused_at + 0.29
+            assert mocap.pause()["ok"]
+            with pytest.raises(TimeoutError):
+                mocap.frame(timeout=0.3)
+            assert mocap.resume()["ok"]
+            assert mocap.frame(timeout=1.0)["type"] == "frame"
+            assert mocap.request("dance")["ok"] is False
+
+
+# -- the command line -----------------------------------------------------------------------
+
+
+def test_ctrl_c_finishes_the_log_and_exits_130(tmp_path):
+    with sitl(SPEC, tmp_path, robots=2) as server:
+        time.sleep(0.5)
+        server.proc.send_signal(signal.SIGINT)
+        server.proc.wait(timeout=20)
+    assert server.proc.returncode == 130
+    assert "interrupted" in server.output
+    log = read_log(server.log_path)
+    assert not log.truncated and log.metadata["mode"] == "sitl"
+    assert log.messages("/events")[-1][1]["kind"] == "exit"
+    [(_, summary)] = log.messages("/summary")
+    assert summary["status"] == "interrupted" and summary["real_time_factor"] == pytest.approx(1.0, abs=0.1)
+    assert len(log.messages("/robots/cf1/state")) >= 20  # 100 Hz
+
+
+def test_duration_ends_with_exit_0(tmp_path):
+    base = free_base_port(2)
+    done = subprocess.run(
+        [sys.executable, "-m", "cabletrans_cli", "sitl", str(SPEC), "--port", str(base), "--duration", "0.5",
+         "--out", str(tmp_path / "d.mcap")],
+        capture_output=True, text=True, timeout=60,
+    )
+    assert done.returncode == 0, done.stdout + done.stderr
+    assert "duration reached" in done.stdout
+
+
+def test_a_busy_port_and_bad_arguments_are_one_sentence_and_exit_2(tmp_path):
+    base = free_base_port(2)
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as busy:
+        busy.bind(("127.0.0.1", base + 1))
+        done = subprocess.run(
+            [sys.executable, "-m", "cabletrans_cli", "sitl", str(SPEC), "--port", str(base), "--out", str(tmp_path / "x.mcap")],
+            capture_output=True, text=True, timeout=60,
+        )
+    assert done.returncode == 2
+    assert f"UDP port {base + 1} on 127.0.0.1 is already in use" in done.stderr
+    assert len(done.stderr.strip().splitlines()) == 1
+    for args in (["--port", "65535"], ["--mocap-port", str(base)], ["--drop", "1.5"]):
+        done = subprocess.run(
+            [sys.executable, "-m", "cabletrans_cli", "sitl", str(SPEC), "--port", str(base), *args],
+            capture_output=True, text=True, timeout=60,
+        )
+        assert done.returncode == 2, args
