@@ -29,8 +29,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
 import shlex
 import shutil
 import statistics
@@ -46,12 +44,15 @@ import yaml
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))  # run as a script from a checkout
 
-from cabletrans_cli import __version__, firmware  # noqa: E402
+from cabletrans_cli import firmware  # noqa: E402
 from cabletrans_cli._firmware import ffi  # noqa: E402
 from cabletrans_cli.build import build_controllers, build_team  # noqa: E402
 from cabletrans_cli.control.trajectory import Reference  # noqa: E402
 from cabletrans_cli.dynamics import PayloadState, RobotState  # noqa: E402
 from cabletrans_cli.spec import load_spec, parse_spec  # noqa: E402
+from common import (  # noqa: E402
+    MASS_PER_ROBOT, command_line, drift, machine, markdown_table, percentile, print_header, ring_robots,
+)
 
 DRIVERS = ROOT / "bench" / "firmware"
 FIRMWARE = ROOT / "firmware"
@@ -78,9 +79,7 @@ OSQP_SETTINGS = dict(
 )
 
 TEAM_SIZES = range(2, 11)
-CABLE_LENGTH = 1.0  # m
 FROM_VERTICAL = (30.0, 35.0)  # deg, range of the robots' cable angles
-MASS_PER_ROBOT = 0.005  # kg of payload per robot (the seed carries 10 g with 2)
 HOVER = Reference((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), (0.0, 0.0, 0.0), 0.0)
 # Motion between ticks: mean-reverting random walks x <- (1 - r) x + N(0, step^2) per axis,
 # (step, r), so the team jitters about hover (spread about step / sqrt(2 r)).
@@ -261,21 +260,10 @@ def bench_seed_qp(args, build: Path) -> dict:
 def team_experiment(n: int, rng: np.random.Generator):
     """n robots 30-35 deg from vertical, evenly spread in azimuth, QP with automatic half-spaces."""
     polar = rng.uniform(*FROM_VERTICAL, size=n)
-    robots = [
-        {
-            "name": f"cf{k + 1}",
-            # +90 deg start as in the seed layout (cf1 on +y), like bench_qp.py
-            "cable": {
-                "length": CABLE_LENGTH,
-                "angles": {"from_vertical": float(polar[k]), "azimuth": 90.0 + 360.0 * k / n},
-            },
-        }
-        for k in range(n)
-    ]
     spec = {
         "name": f"bench_team_{n}",
         "payload": {"mass": MASS_PER_ROBOT * n, "position": [0.0, 0.0, 0.0], "velocity": [0.0, 0.0, 0.0]},
-        "robots": robots,
+        "robots": ring_robots(n, polar.tolist()),
         "controller": {"allocation": "qp", "qp": {"hyperplanes": "auto"}},
         "reference": {"type": "hover", "position": [0.0, 0.0, 0.0]},
     }
@@ -289,8 +277,7 @@ def team_ticks(exp, count: int, rng: np.random.Generator) -> list:
     nominal = np.array([r.position for r in state.robots]) - np.array(state.payload.position)
 
     def walk(x, spec):
-        step, reversion = spec
-        return (1.0 - reversion) * x + rng.normal(0.0, step, x.shape)
+        return drift(x, *spec, rng)
 
     offset, velocity, tilt, rate = (np.zeros((n, 3)) for _ in range(4))
     p_offset, p_velocity = np.zeros(3), np.zeros(3)
@@ -310,10 +297,6 @@ def team_ticks(exp, count: int, rng: np.random.Generator) -> list:
             )
         out.append((PayloadState(tuple(p_offset.tolist()), tuple(p_velocity.tolist())), tuple(robots)))
     return out
-
-
-def percentile(values: list, q: float) -> float:
-    return float(np.percentile(values, q))
 
 
 def team_files(build: Path, n: int) -> tuple[Path, Path]:
@@ -404,15 +387,7 @@ def bench_teams(args, build: Path) -> list[dict]:
 # report
 
 
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+def tool_versions() -> dict:
     import osqp
 
     def first_line(cmd):
@@ -421,27 +396,11 @@ def machine() -> dict:
         except (OSError, RuntimeError, IndexError):
             return "unknown"
 
-    revision = "unknown"
-    try:
-        revision = run(["git", "describe", "--always", "--dirty"], cwd=ROOT, timeout=10).strip()
-    except (OSError, RuntimeError, subprocess.SubprocessError):
-        pass
     return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": f"{platform.python_implementation()} {platform.python_version()}",
-        "platform": platform.platform(),
         "gcc": first_line(["gcc", "--version"]),
         "valgrind": first_line(["valgrind", "--version"]),
         "osqp": getattr(osqp, "__version__", "unknown"),
-        "cabletrans": __version__,
-        "revision": revision,
-        "load_average": [round(x, 2) for x in os.getloadavg()],
     }
-
-
-def _rule(head: str) -> str:
-    return "|" + " --- |" * (head.count("|") - head.count("\\|") - 1)
 
 
 def seed_table(rows: list) -> str:
@@ -449,14 +408,14 @@ def seed_table(rows: list) -> str:
         "| solver | start | median (us) | p99 (us) | instructions / solve | iterations median "
         "| iterations max | max n^T mu (N) | max \\|sum mu - F\\| (N) | not solved |"
     )
-    lines = [head, _rule(head)]
+    lines = []
     for r in rows:
         lines.append(
             f"| {r['label']} | {r['start']} | {r['median_ns'] / 1e3:.3f} | {r['p99_ns'] / 1e3:.3f} "
             f"| {r['instructions']:,.0f} | {r['iterations_median']:g} | {r['iterations_max']} "
             f"| {r['max_violation']:.1e} | {r['max_equality_residual']:.1e} | {r['not_solved']} |"
         )
-    return "\n".join(lines)
+    return markdown_table(head, lines)
 
 
 def team_table(rows: list) -> str:
@@ -466,7 +425,7 @@ def team_table(rows: list) -> str:
         "| bindings median (us) | bindings p99 (us) | Python median (us) | Python p99 (us) "
         "| Python / C (median) |"
     )
-    lines = [head, _rule(head)]
+    lines = []
     for r in rows:
         c = r["c"]
         lines.append(
@@ -477,7 +436,7 @@ def team_table(rows: list) -> str:
             f"| {r['python_median_us']:.1f} | {r['python_p99_us']:.1f} "
             f"| {r['python_median_us'] * 1e3 / c['median_ns']:.0f}x |"
         )
-    return "\n".join(lines)
+    return markdown_table(head, lines)
 
 
 def print_report(args, seed: dict, teams: list) -> None:
@@ -565,17 +524,10 @@ def main(argv: list[str] | None = None) -> int:
             print(f"bench_firmware: {tool} not found (apt-get install {tool})", file=sys.stderr)
             return 2
 
-    info = machine()
-    command = shlex.join([sys.executable, *sys.argv])
+    info = machine(**tool_versions())
+    command = command_line()
     date = time.strftime("%Y-%m-%d")
-    print(f"date: {date}")
-    print(f"command: `{command}`")
-    print(f"machine: {info['cpu']}, {info['cores']} cores, {info['python']}, {info['platform']}")
-    print(
-        f"{info['gcc']}, {info['valgrind']}, OSQP {info['osqp']}, cabletrans {info['cabletrans']} at "
-        f"{info['revision']}, load average {info['load_average']}"
-    )
-    print()
+    print_header(info, command, f"{info['gcc']}, {info['valgrind']}, OSQP {info['osqp']}, ", date)
 
     with tempfile.TemporaryDirectory(prefix="cabletrans-bench-firmware-") as tmp:
         build = Path(tmp)

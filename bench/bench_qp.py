@@ -25,11 +25,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
-import shlex
 import statistics
-import subprocess
 import sys
 import time
 from dataclasses import dataclass
@@ -37,15 +33,14 @@ from pathlib import Path
 
 import numpy as np
 
-from cabletrans_cli import __version__
 from cabletrans_cli.control.allocation import HalfSpace, QpAllocator
+from common import (
+    CABLE_LENGTH, MASS_PER_ROBOT, command_line, drift, machine, markdown_table, percentile, print_header,
+)
 
-ROOT = Path(__file__).resolve().parent.parent
 TEAM_SIZES = (2, 3, 4, 6, 8, 10)
 GRAVITY = 9.81  # m/s^2
-CABLE_LENGTH = 1.0  # m
 FROM_VERTICAL = (30.0, 35.0)  # deg, range of the robots' cable angles
-MASS_PER_ROBOT = 0.005  # kg of payload per robot (the seed carries 10 g with 2)
 # The spec's default safety angle: asin(collision_distance / cable) with the seed's 0.1 m.
 DEFAULT_SAFETY_ANGLE = math.degrees(math.asin(0.1 / CABLE_LENGTH))
 # The seed's hyperplanes (paper_hover_qp.yaml), zero offset.
@@ -91,8 +86,8 @@ def ticks(n: int, count: int, seed: int):
     perturbation = np.zeros(3)
     payload = (0.0, 0.0, 0.0)
     for _ in range(count):
-        offset = (1.0 - ROBOT_REVERSION) * offset + rng.normal(0.0, ROBOT_STEP, (n, 3))
-        perturbation = (1.0 - FORCE_REVERSION) * perturbation + rng.normal(0.0, FORCE_STEP * weight, 3)
+        offset = drift(offset, ROBOT_STEP, ROBOT_REVERSION, rng)
+        perturbation = drift(perturbation, FORCE_STEP * weight, FORCE_REVERSION, rng)
         force = (perturbation[0], perturbation[1], weight + perturbation[2])
         # plain tuples, as the controller passes them: conversion is not part of the cost
         yield tuple(float(x) for x in force), tuple(tuple(p.tolist()) for p in nominal + offset), payload
@@ -148,10 +143,10 @@ def run(case: Case, n_ticks: int, warmup: int, seed: int) -> dict:
         "ticks": n_ticks,
         "warmup": warmup,
         "wall_median_us": statistics.median(wall),
-        "wall_p99_us": float(np.percentile(wall, 99)),
+        "wall_p99_us": percentile(wall, 99),
         "wall_max_us": max(wall),
         "osqp_solve_median_us": statistics.median(solve),
-        "osqp_solve_p99_us": float(np.percentile(solve, 99)),
+        "osqp_solve_p99_us": percentile(solve, 99),
         "iterations_median": statistics.median(iters),
         "iterations_max": max(iters),
         "not_solved": sum(statuses.values()),
@@ -194,39 +189,10 @@ def breakdown(case: Case, n_ticks: int, warmup: int, seed: int) -> dict | None:
     }
 
 
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
+def tool_versions() -> dict:
     import osqp
 
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": f"{platform.python_implementation()} {platform.python_version()}",
-        "platform": platform.platform(),
-        "osqp": getattr(osqp, "__version__", "unknown"),
-        "numpy": np.__version__,
-        "cabletrans": __version__,
-        "revision": _revision(),
-        "load_average": [round(x, 2) for x in os.getloadavg()],
-    }
-
-
-def _revision() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "describe", "--always", "--dirty"],
-            cwd=ROOT, capture_output=True, text=True, timeout=10, check=True,
-        )
-        return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
+    return {"osqp": getattr(osqp, "__version__", "unknown"), "numpy": np.__version__}
 
 
 def table(rows: list[dict]) -> str:
@@ -235,7 +201,7 @@ def table(rows: list[dict]) -> str:
         "| OSQP solve median (us) | OSQP solve p99 (us) | iterations median | iterations max "
         "| not solved |"
     )
-    lines = [head, _rule(head)]
+    lines = []
     for r in rows:
         lines.append(
             f"| {r['case']} | {r['robots']} | {r['halfspaces']} "
@@ -243,7 +209,7 @@ def table(rows: list[dict]) -> str:
             f"| {r['osqp_solve_median_us']:.1f} | {r['osqp_solve_p99_us']:.1f} "
             f"| {r['iterations_median']:g} | {r['iterations_max']} | {r['not_solved']} |"
         )
-    return "\n".join(lines)
+    return markdown_table(head, lines)
 
 
 def breakdown_table(rows: list[dict]) -> str:
@@ -251,7 +217,7 @@ def breakdown_table(rows: list[dict]) -> str:
         "| case | robots | OSQP update() (us) | OSQP solve() call (us) | of which OSQP solve (us) "
         "| of which polish (us) | Python in allocate() (us) | OSQP status not solved |"
     )
-    lines = [head, _rule(head)]
+    lines = []
     for r in rows:
         raw = ", ".join(f"{k}: {v}" for k, v in sorted(r["osqp_not_solved"].items())) or "0"
         lines.append(
@@ -259,11 +225,7 @@ def breakdown_table(rows: list[dict]) -> str:
             f"| {r['solve_call_median_us']:.1f} | {r['osqp_solve_median_us']:.1f} "
             f"| {r['osqp_polish_median_us']:.1f} | {r['python_median_us']:.1f} | {raw} |"
         )
-    return "\n".join(lines)
-
-
-def _rule(head: str) -> str:
-    return "|" + " --- |" * (head.count("|") - 1)
+    return markdown_table(head, lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -281,17 +243,10 @@ def main(argv: list[str] | None = None) -> int:
     if args.ticks < 100 or args.warmup < 0 or not 0.0 < args.safety_angle < 90.0:
         parser.error("--ticks must be at least 100, --warmup at least 0, --safety-angle in (0, 90)")
 
-    info = machine()
-    command = shlex.join([sys.executable, *sys.argv])
+    info = machine(**tool_versions())
+    command = command_line()
     date = time.strftime("%Y-%m-%d")
-    print(f"date: {date}")
-    print(f"command: `{command}`")
-    print(f"machine: {info['cpu']}, {info['cores']} cores, {info['python']}, {info['platform']}")
-    print(
-        f"OSQP {info['osqp']}, numpy {info['numpy']}, cabletrans {info['cabletrans']} at "
-        f"{info['revision']}, load average {info['load_average']}"
-    )
-    print()
+    print_header(info, command, f"OSQP {info['osqp']}, numpy {info['numpy']}, ", date)
 
     all_cases = cases(args.safety_angle)
     rows = [run(c, args.ticks, args.warmup, args.seed) for c in all_cases]

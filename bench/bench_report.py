@@ -22,10 +22,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
-import shlex
-import statistics
 import subprocess
 import sys
 import tempfile
@@ -35,34 +31,28 @@ from pathlib import Path
 import numpy as np
 import yaml
 
-from cabletrans_cli import __version__
 from cabletrans_cli.log import LogWriter, read_log
 from cabletrans_cli.report import Report, label_runs, write_report
 from cabletrans_cli.report.frames import load_run
 from cabletrans_cli.report.metrics import robot_table, run_metrics
 from cabletrans_cli.scene import SCENE_RATE, SceneBuilder
+from common import (
+    CABLE_LENGTH, MASS_PER_ROBOT, ROOT, best_and_median, command_line, machine, markdown_table,
+    print_header, ring_robots,
+)
 
-ROOT = Path(__file__).resolve().parent.parent
 RATE = 100.0  # Hz, the spec's default log rate
 CONTROL_RATE = 500.0  # Hz
 
 
 def team_spec(n: int, duration: float) -> dict:
-    robots = [
-        {
-            "name": f"cf{i + 1}",
-            "max_motor_force": 0.12,
-            "cable": {"length": 1.0, "angles": {"from_vertical": 35.0, "azimuth": 360.0 * i / n}},
-        }
-        for i in range(n)
-    ]
     return {
         "name": f"bench_team_{n}",
         "duration": duration,
         "log_rate": RATE,
         "collision_distance": 0.1,
-        "payload": {"mass": 0.005 * n},
-        "robots": robots,
+        "payload": {"mass": MASS_PER_ROBOT * n},
+        "robots": ring_robots(n, 35.0, start=0.0, max_motor_force=0.12),
         "controller": {"allocation": "qp", "qp": {"hyperplanes": "auto", "safety_angle": 20.0}},
         "reference": {"type": "figure8", "amplitude": [0.6, 0.3], "period": 10.0},
     }
@@ -73,7 +63,7 @@ def write_log(path: Path, n: int, duration: float) -> dict:
     spec = team_spec(n, duration)
     names = [r["name"] for r in spec["robots"]]
     rng = np.random.default_rng(1)
-    scene = SceneBuilder(names, collision_distance=0.1, max_thrust=[0.48] * n, cable_lengths=[1.0] * n)
+    scene = SceneBuilder(names, collision_distance=0.1, max_thrust=[0.48] * n, cable_lengths=[CABLE_LENGTH] * n)
     scene_every = round(RATE / SCENE_RATE)
     ticks = round(duration * RATE)
     azimuth = 2 * np.pi * np.arange(n) / n
@@ -146,31 +136,6 @@ def command_once(log: Path, out_dir: Path) -> float:
     return time.perf_counter() - start
 
 
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    try:
-        revision = subprocess.run(["git", "describe", "--always", "--dirty"], cwd=ROOT, capture_output=True,
-                                  text=True, timeout=10).stdout.strip() or "unknown"
-    except (OSError, subprocess.SubprocessError):
-        revision = "unknown"
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": f"{platform.python_implementation()} {platform.python_version()}",
-        "platform": platform.platform(),
-        "cabletrans": __version__,
-        "revision": revision,
-        "load_average": [round(x, 2) for x in os.getloadavg()],
-    }
-
-
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--repeat", type=int, default=5, help="timed repeats (default 5)")
@@ -183,11 +148,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--repeat and --robots must be at least 1, --duration positive")
 
     info = machine()
-    command = shlex.join([sys.executable, *sys.argv])
-    print(f"command: `{command}`")
-    print(f"machine: {info['cpu']}, {info['cores']} cores, {info['python']}, {info['platform']}")
-    print(f"cabletrans {info['cabletrans']} at {info['revision']}, load average {info['load_average']}")
-    print()
+    command = command_line()
+    print_header(info, command)
 
     with tempfile.TemporaryDirectory(prefix="cabletrans-bench-report-") as tmp:
         folder = Path(tmp)
@@ -207,13 +169,14 @@ def main(argv: list[str] | None = None) -> int:
             print(f"repeat {k + 1}/{args.repeat} done", file=sys.stderr)
 
     keys = ("read_s", "metrics_s", "plots_s", "tables_html_s", "total_s")
-    print()
-    print("| stage | best (s) | median (s) |")
-    print("| --- | --- | --- |")
+    rows = []
     for key in keys:
-        values = [s[key] for s in stages]
-        print(f"| {key[:-2].replace('_', ' + ')} | {min(values):.3f} | {statistics.median(values):.3f} |")
-    print(f"| whole command (`cabletrans report`) | {min(commands):.2f} | {statistics.median(commands):.2f} |")
+        best, median = best_and_median([s[key] for s in stages])
+        rows.append(f"| {key[:-2].replace('_', ' + ')} | {best:.3f} | {median:.3f} |")
+    best, median = best_and_median(commands)
+    rows.append(f"| whole command (`cabletrans report`) | {best:.2f} | {median:.2f} |")
+    print()
+    print(markdown_table("| stage | best (s) | median (s) |", rows))
     read_best = min(s["read_s"] for s in stages)
     print()
     print(f"reading: {1e6 * read_best / log_info['messages']:.1f} us per message (best run)")

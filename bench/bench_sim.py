@@ -19,11 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import os
-import platform
-import shlex
 import statistics
-import subprocess
 import sys
 import tempfile
 import time
@@ -32,16 +28,16 @@ from pathlib import Path
 
 import yaml
 
-from cabletrans_cli import __version__
 from cabletrans_cli.sim import Status, simulate
 from cabletrans_cli.spec import load_spec, parse_spec
+from common import (
+    CABLE_LENGTH, MASS_PER_ROBOT, ROOT, best_and_median, command_line, machine, markdown_table,
+    print_header, ring_robots,
+)
 
-ROOT = Path(__file__).resolve().parent.parent
 SEED = ROOT / "experiments" / "paper_hover_baseline.yaml"
 TEAM_SIZES = (2, 4, 8)
 FROM_VERTICAL = 35.0  # deg, the seed example's cable angle
-CABLE_LENGTH = 1.0  # m
-MASS_PER_ROBOT = 0.005  # kg of payload per robot (the seed carries 10 g with 2)
 
 
 @dataclass
@@ -66,18 +62,8 @@ def seed_cases(duration: float) -> list[Case]:
 def team_spec(seed, n: int, duration: float):
     """n robots evenly spaced in azimuth around a payload hovering at the origin."""
     data = seed.model_dump(mode="json")
-    template = data["robots"][0]
-    robots = []
-    for i in range(n):
-        robot = {k: v for k, v in template.items() if k not in ("name", "cable", "position")}
-        robot["name"] = f"cf{i + 1}"
-        # start at +90 deg so n = 2 reproduces the seed's layout (cf1 on +y, cf2 on -y)
-        azimuth = 90.0 + 360.0 * i / n
-        robot["cable"] = {
-            "length": CABLE_LENGTH,
-            "angles": {"from_vertical": FROM_VERTICAL, "azimuth": azimuth},
-        }
-        robots.append(robot)
+    template = {k: v for k, v in data["robots"][0].items() if k not in ("name", "cable", "position")}
+    robots = ring_robots(n, FROM_VERTICAL, **template)
     data.update(
         name=f"hover_team_{n}",
         duration=duration,
@@ -120,7 +106,7 @@ def summarise(case: Case) -> dict:
     walls = [r["wall_time_s"] for r in case.runs]
     totals = [r["total_time_s"] for r in case.runs]
     sim = case.runs[0]["sim_time_s"]
-    best, median = min(walls), statistics.median(walls)
+    best, median = best_and_median(walls)
     return {
         "case": case.name,
         "robots": case.robots,
@@ -152,43 +138,12 @@ def _fit(xs: list[float], ys: list[float]) -> tuple[float, float]:
     return slope, my - slope * mx
 
 
-def machine() -> dict:
-    cpu = "unknown"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                cpu = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return {
-        "cpu": cpu,
-        "cores": os.cpu_count(),
-        "python": f"{platform.python_implementation()} {platform.python_version()}",
-        "platform": platform.platform(),
-        "cabletrans": __version__,
-        "revision": _revision(),
-        "load_average": [round(x, 2) for x in os.getloadavg()],
-    }
-
-
-def _revision() -> str:
-    try:
-        out = subprocess.run(
-            ["git", "describe", "--always", "--dirty"],
-            cwd=ROOT, capture_output=True, text=True, timeout=10, check=True,
-        )
-        return out.stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return "unknown"
-
-
 def table(rows: list[dict]) -> str:
     head = (
         "| case | robots | log rate (Hz) | simulated (s) | wall best (s) | wall median (s) "
         "| RTF best | RTF median | ms / sim s (best) | ms / sim s per robot | log (MB) | status |"
     )
-    lines = [head, _rule(head)]
+    lines = []
     for r in rows:
         status = "completed" if r["completed"] else ", ".join(r["statuses"])
         # min-norm drives every robot above the payload; on_collision: continue keeps it running
@@ -201,11 +156,7 @@ def table(rows: list[dict]) -> str:
             f"| {r['ms_per_sim_s_best']:.1f} | {r['ms_per_sim_s_best'] / r['robots']:.1f} "
             f"| {r['log_mb']:.2f} | {status} |"
         )
-    return "\n".join(lines)
-
-
-def _rule(head: str) -> str:
-    return "|" + " --- |" * (head.count("|") - 1)
+    return markdown_table(head, lines)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -219,14 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         parser.error("--repeat must be at least 1 and --duration at least 0.1 s")
 
     info = machine()
-    command = shlex.join([sys.executable, *sys.argv])
-    print(f"command: `{command}`")
-    print(f"machine: {info['cpu']}, {info['cores']} cores, {info['python']}, {info['platform']}")
-    print(
-        f"cabletrans {info['cabletrans']} at {info['revision']}, "
-        f"load average {info['load_average']}"
-    )
-    print()
+    command = command_line()
+    print_header(info, command)
 
     seed, scaling = seed_cases(args.duration), scaling_cases(args.duration)
     cases = seed + scaling

@@ -42,20 +42,17 @@ from pathlib import Path
 
 import yaml
 
-ROOT = Path(__file__).resolve().parent.parent
+from common import MASS_PER_ROBOT, ROOT, cpu_model, markdown_table, ring_robots
+
 SEED = ROOT / "experiments" / "paper_hover_qp.yaml"
 CONTROL_RATE = 500.0
 
 
 def four_robot_spec(folder: Path) -> Path:
-    robots = [
-        {"name": f"cf{i + 1}", "cable": {"length": 1.0, "angles": {"from_vertical": 35, "azimuth": 90 * i}}}
-        for i in range(4)
-    ]
     spec = {
         "name": "sitl_bench_4",
-        "payload": {"mass": 0.020},
-        "robots": robots,
+        "payload": {"mass": MASS_PER_ROBOT * 4},
+        "robots": ring_robots(4, 35, start=0),
         "controller": {"allocation": "qp", "qp": {"hyperplanes": "auto"}},
         "reference": {"type": "hover", "position": [0, 0, 0]},
     }
@@ -194,15 +191,7 @@ def run_once(spec: Path, robots: int, duration: float, folder: Path) -> dict:
 
 
 def machine() -> str:
-    model = "unknown CPU"
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                model = line.split(":", 1)[1].strip()
-                break
-    except OSError:
-        pass
-    return (f"{model}, {os.cpu_count()} cores, CPython {platform.python_version()}, "
+    return (f"{cpu_model('unknown CPU')}, {os.cpu_count()} cores, CPython {platform.python_version()}, "
             f"{platform.system()} {platform.release().split('-')[0]}")
 
 
@@ -229,17 +218,18 @@ def main() -> None:
     print(f"Runs: {args.repeat} per team, {args.duration:g} s of load each\n")
     header = ("| robots | spec | RTF (median) | tick late p50 (ms) | p99 (ms) | max (ms) | period std (ms) "
               "| max period deviation (ms) | stalls | SITL CPU (%) | fast-block samples / s | connect (s) |")
-    print(header)
-    print("| --- " * (header.count("|") - 1) + "|")
+    rows = []
     for robots in sorted({r["robots"] for r in results}):
         runs = [r for r in results if r["robots"] == robots]
         med = lambda key, sub=None: statistics.median(r[key][sub] if sub else r[key] for r in runs)  # noqa: E731
         worst = lambda key, sub: max(r[key][sub] for r in runs)  # noqa: E731
         rate = statistics.median(r["log_samples"]["fast"] / r["load_s"] for r in runs)
-        print(f"| {robots} | {runs[0]['spec']} | {med('real_time_factor'):.4f} | {med('lateness_ms', 'p50'):.3f} "
-              f"| {med('lateness_ms', 'p99'):.3f} | {worst('lateness_ms', 'max'):.2f} | {med('period_ms', 'std'):.3f} "
-              f"| {worst('period_ms', 'max_deviation'):.2f} | {sum(r['stalls'] for r in runs)} "
-              f"| {med('cpu_percent'):.0f} | {rate:.0f} | {med('connect_s'):.2f} |")
+        rows.append(f"| {robots} | {runs[0]['spec']} | {med('real_time_factor'):.4f} | {med('lateness_ms', 'p50'):.3f} "
+                    f"| {med('lateness_ms', 'p99'):.3f} | {worst('lateness_ms', 'max'):.2f} "
+                    f"| {med('period_ms', 'std'):.3f} | {worst('period_ms', 'max_deviation'):.2f} "
+                    f"| {sum(r['stalls'] for r in runs)} | {med('cpu_percent'):.0f} | {rate:.0f} "
+                    f"| {med('connect_s'):.2f} |")
+    print(markdown_table(header, rows))
     if args.json:
         args.json.write_text(json.dumps({"machine": machine(), "runs": results}, indent=2))
 

@@ -19,6 +19,7 @@ valid JSON are skipped and counted in `Run.notes`; missing or malformed fields r
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -32,6 +33,8 @@ from cabletrans_cli.log import EVENTS, PAYLOAD_REFERENCE, PAYLOAD_STATE, Log, re
 
 FAMILIES = ("payload", "reference", "state", "command", "allocation", "events")
 _XYZ = ("x", "y", "z")
+_VELOCITY = ("vx", "vy", "vz")
+_MU = ("mu_x", "mu_y", "mu_z")
 
 
 def _spec_default(model: str, name: str, fallback: float) -> float:
@@ -64,10 +67,10 @@ class Run:
         """t, mu_x, mu_y, mu_z: the robot's own row of its allocation messages' mu."""
         if self.log is None or robot not in self.robots:
             return None
-        t, msgs = _decode(self.log, robot_topic(robot, "allocation"), [])
-        if not msgs:
-            return None
-        return _frame({"t": t, **_columns(("mu_x", "mu_y", "mu_z"), _own_rows(msgs, self.robots.index(robot)))})
+        index = self.robots.index(robot)
+        return _topic_frame(
+            self.log, robot_topic(robot, "allocation"), [], lambda msgs: _columns(_MU, _own_rows(msgs, index))
+        )
 
     # -- spec facts ---------------------------------------------------------------------
 
@@ -235,108 +238,69 @@ def _own_rows(messages: list[dict], index: int) -> np.ndarray:
     return out
 
 
-def _frame(columns: dict) -> pd.DataFrame:
-    return pd.DataFrame(columns)
-
-
-def _robot_frame(pieces: list[pd.DataFrame]) -> pd.DataFrame | None:
-    pieces = [p for p in pieces if len(p)]
-    if not pieces:
-        return None
-    return pd.concat(pieces, ignore_index=True)
-
-
-def _payload_frame(log: Log, notes: list[str]) -> pd.DataFrame | None:
-    t, msgs = _decode(log, PAYLOAD_STATE, notes)
-    if not msgs:
-        return None
-    p, v = _vectors(msgs, "position", 3), _vectors(msgs, "velocity", 3)
-    return _frame({"t": t, **_columns(_XYZ, p), **_columns(("vx", "vy", "vz"), v)})
-
-
-def _reference_frame(log: Log, notes: list[str]) -> pd.DataFrame | None:
-    t, msgs = _decode(log, PAYLOAD_REFERENCE, notes)
-    if not msgs:
-        return None
-    p, v, a = (_vectors(msgs, key, 3) for key in ("position", "velocity", "acceleration"))
-    return _frame(
-        {"t": t, **_columns(_XYZ, p), **_columns(("vx", "vy", "vz"), v), **_columns(("ax", "ay", "az"), a)}
-    )
-
-
 def _columns(names, array: np.ndarray) -> dict:
     return {name: array[:, k] for k, name in enumerate(names)}
 
 
-def _state_frames(log: Log, robots: list[str], notes: list[str]) -> pd.DataFrame | None:
-    pieces = []
-    for robot in robots:
-        t, msgs = _decode(log, robot_topic(robot, "state"), notes)
-        if not msgs:
-            continue
-        pieces.append(
-            _frame(
-                {
-                    "t": t,
-                    "robot": robot,
-                    **_columns(_XYZ, _vectors(msgs, "position", 3)),
-                    **_columns(("vx", "vy", "vz"), _vectors(msgs, "velocity", 3)),
-                    **_columns(("qx", "qy", "qz", "qw"), _vectors(msgs, "orientation", 4)),
-                    **_columns(("wx", "wy", "wz"), _vectors(msgs, "angular_velocity", 3)),
-                }
-            )
-        )
-    return _robot_frame(pieces)
+Columns = Callable[[list[dict]], dict]  # messages -> column name -> values
 
 
-def _command_frames(log: Log, robots: list[str], notes: list[str]) -> pd.DataFrame | None:
-    pieces = []
-    for robot in robots:
-        t, msgs = _decode(log, robot_topic(robot, "command"), notes)
-        if not msgs:
-            continue
-        pieces.append(
-            _frame(
-                {
-                    "t": t,
-                    "robot": robot,
-                    "thrust": _scalars(msgs, "thrust"),
-                    **_columns(("tau_x", "tau_y", "tau_z"), _vectors(msgs, "torque", 3)),
-                    **_columns(("f1", "f2", "f3", "f4"), _vectors(msgs, "motor_forces", 4)),
-                    **_columns(("mu_x", "mu_y", "mu_z"), _vectors(msgs, "mu_desired", 3)),
-                }
-            )
-        )
-    return _robot_frame(pieces)
-
-
-def _allocation_frames(log: Log, robots: list[str], notes: list[str]) -> pd.DataFrame | None:
-    pieces = []
-    for robot in robots:
-        t, msgs = _decode(log, robot_topic(robot, "allocation"), notes, skip_mu=True)
-        if not msgs:
-            continue
-        pieces.append(
-            _frame(
-                {
-                    "t": t,
-                    "robot": robot,
-                    "method": _strings(msgs, "method"),
-                    "status": _strings(msgs, "status"),
-                    "iterations": _scalars(msgs, "iterations"),
-                    "solve_time_us": _scalars(msgs, "solve_time_us"),
-                }
-            )
-        )
-    return _robot_frame(pieces)
-
-
-def _event_frame(log: Log, notes: list[str]) -> pd.DataFrame | None:
-    t, msgs = _decode(log, EVENTS, notes)
+def _topic_frame(
+    log: Log, topic: str, notes: list[str], columns: Columns, skip_mu: bool = False, **constant
+) -> pd.DataFrame | None:
+    """t, the constant columns, then columns(messages); None when the topic has no message."""
+    t, msgs = _decode(log, topic, notes, skip_mu)
     if not msgs:
         return None
+    return pd.DataFrame({"t": t, **constant, **columns(msgs)})
+
+
+def _robots_frame(
+    log: Log, robots: list[str], notes: list[str], kind: str, columns: Columns, skip_mu: bool = False
+) -> pd.DataFrame | None:
+    """Every robot's topic of a kind in one frame, with a robot column; None when all are empty."""
+    pieces = [_topic_frame(log, robot_topic(r, kind), notes, columns, skip_mu, robot=r) for r in robots]
+    pieces = [p for p in pieces if p is not None]
+    return pd.concat(pieces, ignore_index=True) if pieces else None
+
+
+def _position_velocity(msgs: list[dict]) -> dict:
+    return {**_columns(_XYZ, _vectors(msgs, "position", 3)), **_columns(_VELOCITY, _vectors(msgs, "velocity", 3))}
+
+
+def _reference_columns(msgs: list[dict]) -> dict:
+    return {**_position_velocity(msgs), **_columns(("ax", "ay", "az"), _vectors(msgs, "acceleration", 3))}
+
+
+def _state_columns(msgs: list[dict]) -> dict:
+    return {
+        **_position_velocity(msgs),
+        **_columns(("qx", "qy", "qz", "qw"), _vectors(msgs, "orientation", 4)),
+        **_columns(("wx", "wy", "wz"), _vectors(msgs, "angular_velocity", 3)),
+    }
+
+
+def _command_columns(msgs: list[dict]) -> dict:
+    return {
+        "thrust": _scalars(msgs, "thrust"),
+        **_columns(("tau_x", "tau_y", "tau_z"), _vectors(msgs, "torque", 3)),
+        **_columns(("f1", "f2", "f3", "f4"), _vectors(msgs, "motor_forces", 4)),
+        **_columns(_MU, _vectors(msgs, "mu_desired", 3)),
+    }
+
+
+def _allocation_columns(msgs: list[dict]) -> dict:
+    return {
+        "method": _strings(msgs, "method"),
+        "status": _strings(msgs, "status"),
+        "iterations": _scalars(msgs, "iterations"),
+        "solve_time_us": _scalars(msgs, "solve_time_us"),
+    }
+
+
+def _event_columns(msgs: list[dict]) -> dict:
     details = [m.get("detail") if isinstance(m.get("detail"), dict) else {} for m in msgs]
-    return _frame({"t": t, "kind": _strings(msgs, "kind"), "detail": details})
+    return {"kind": _strings(msgs, "kind"), "detail": details}
 
 
 def _spec_dict(log: Log, notes: list[str]) -> dict:
@@ -365,11 +329,11 @@ def load_run(path: str | Path) -> Run:
         raise InputError(f"The log file {log.path} has no messages to report on{cut}.")
     robots = list(log.robots)
     frames = {
-        "payload": _payload_frame(log, notes),
-        "reference": _reference_frame(log, notes),
-        "state": _state_frames(log, robots, notes),
-        "command": _command_frames(log, robots, notes),
-        "allocation": _allocation_frames(log, robots, notes),
-        "events": _event_frame(log, notes),
+        "payload": _topic_frame(log, PAYLOAD_STATE, notes, _position_velocity),
+        "reference": _topic_frame(log, PAYLOAD_REFERENCE, notes, _reference_columns),
+        "state": _robots_frame(log, robots, notes, "state", _state_columns),
+        "command": _robots_frame(log, robots, notes, "command", _command_columns),
+        "allocation": _robots_frame(log, robots, notes, "allocation", _allocation_columns, skip_mu=True),
+        "events": _topic_frame(log, EVENTS, notes, _event_columns),
     }
     return Run(Path(path), dict(log.metadata), _spec_dict(log, notes), robots, log.truncated, frames, notes, log=log)

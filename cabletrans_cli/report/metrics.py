@@ -8,8 +8,8 @@ times, a run shorter than the settling time) is `NotAvailable` with the reason, 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
-from functools import reduce
+from dataclasses import dataclass, replace
+from functools import reduce, wraps
 from itertools import combinations
 
 import numpy as np
@@ -101,14 +101,18 @@ METRICS: tuple[Metric, ...] = (
 )
 BY_KEY = {m.key: m for m in METRICS}
 
-ROBOT_COLUMNS: tuple[Metric, ...] = (
-    Metric("min_distance_m", "min distance to another robot", "m", ".3f", "safety"),
-    Metric("cable_angle_settled_deg", "mean cable angle after settling", "deg", ".1f", "constraints"),
-    Metric("cable_angle_max_deg", "max cable angle", "deg", ".1f", "constraints"),
-    Metric("violation_max_mn", "max hyperplane violation", "mN", "+.3f", "constraints"),
-    Metric("thrust_peak_n", "thrust peak", "N", ".3f", "effort"),
-    Metric("saturation_pct", "time at motor saturation", "%", ".1f", "effort"),
-    Metric("qp_solve_median_us", "QP solve time median", "us", ".1f", "qp"),
+# The per-robot table: run metrics (same unit and format) under their own column labels.
+ROBOT_COLUMNS: tuple[Metric, ...] = tuple(
+    replace(BY_KEY[key], label=label, means="")
+    for key, label in (
+        ("min_distance_m", "min distance to another robot"),
+        ("cable_angle_settled_deg", "mean cable angle after settling"),
+        ("cable_angle_max_deg", "max cable angle"),
+        ("violation_max_mn", "max hyperplane violation"),
+        ("thrust_peak_n", "thrust peak"),
+        ("saturation_pct", "time at motor saturation"),
+        ("qp_solve_median_us", "QP solve time median"),
+    )
 )
 
 
@@ -154,13 +158,30 @@ def bad(metric_key: str, value, run: Run) -> bool:
 # time series shared by the metrics and the plots
 
 
+def _latest(frame: pd.DataFrame) -> pd.DataFrame:
+    """Time-sorted; duplicate stamps (a log written twice over) keep their last message."""
+    return frame.drop_duplicates("t", keep="last").sort_values("t")
+
+
+def _cached(key: str):
+    """Compute a run's series once, in run.cache[key]: the metrics and the plots share them."""
+
+    def wrap(compute):
+        @wraps(compute)
+        def cached(run: Run):
+            if key not in run.cache:
+                run.cache[key] = compute(run)
+            return run.cache[key]
+
+        return cached
+
+    return wrap
+
+
 def _by_robot(frame: pd.DataFrame | None, robots: list[str]) -> dict[str, pd.DataFrame]:
     if frame is None:
         return {}
-    groups = {}
-    for robot, group in frame.groupby("robot", sort=False):
-        # duplicate stamps (a log written twice over) keep their last message
-        groups[str(robot)] = group.drop_duplicates("t", keep="last").sort_values("t")
+    groups = {str(robot): _latest(group) for robot, group in frame.groupby("robot", sort=False)}
     return {r: groups[r] for r in robots if r in groups}
 
 
@@ -172,96 +193,79 @@ def robot_frames(run: Run, family: str) -> dict[str, pd.DataFrame]:
     return run.cache[key]
 
 
+@_cached("positions")
 def positions(run: Run) -> tuple[np.ndarray, list[str], np.ndarray] | None:
     """(t [T], robots, positions [R, T, 3]) on the times all robots were logged at."""
-    if "positions" in run.cache:
-        return run.cache["positions"]
     groups = robot_frames(run, "state")
-    result = None
-    if groups:
-        t = reduce(np.intersect1d, [g["t"].to_numpy() for g in groups.values()])
-        stack = []
-        for g in groups.values():
-            index = np.searchsorted(g["t"].to_numpy(), t)
-            stack.append(g[["x", "y", "z"]].to_numpy()[index])
-        result = (t, list(groups), np.stack(stack))
-    run.cache["positions"] = result
-    return result
+    if not groups:
+        return None
+    t = reduce(np.intersect1d, [g["t"].to_numpy() for g in groups.values()])
+    stack = [g[["x", "y", "z"]].to_numpy()[np.searchsorted(g["t"].to_numpy(), t)] for g in groups.values()]
+    return t, list(groups), np.stack(stack)
+
+
+def _track(frame: pd.DataFrame) -> tuple[np.ndarray, np.ndarray]:
+    """(t, positions [T, 3]) of a time-sorted frame."""
+    return frame["t"].to_numpy(), frame[["x", "y", "z"]].to_numpy()
 
 
 def payload_positions(run: Run) -> tuple[np.ndarray, np.ndarray] | None:
     frame = run.frames.get("payload")
     if frame is None or not len(frame):
         return None
-    frame = frame.drop_duplicates("t", keep="last").sort_values("t")
-    return frame["t"].to_numpy(), frame[["x", "y", "z"]].to_numpy()
+    return _track(_latest(frame))
 
 
+@_cached("error")
 def tracking_error(run: Run) -> tuple[str, np.ndarray, np.ndarray] | NotAvailable:
     """(tracked body, t, |p - p_ref| in m): the payload, or the first robot without a payload."""
-    if "error" in run.cache:
-        return run.cache["error"]
     reference = run.frames.get("reference")
-    result: tuple | NotAvailable
     if reference is None or not len(reference):
-        result = NotAvailable("no /payload/reference")
+        return NotAvailable("no /payload/reference")
+    if run.has_payload:
+        tracked, body = "payload", payload_positions(run)
+        missing = "no /payload/state"
     else:
-        reference = reference.drop_duplicates("t", keep="last").sort_values("t")
-        if run.has_payload:
-            tracked, body = "payload", payload_positions(run)
-            missing = "no /payload/state"
-        else:
-            groups = robot_frames(run, "state")
-            tracked = run.robots[0] if run.robots else "robot"
-            g = groups.get(tracked)
-            body = (g["t"].to_numpy(), g[["x", "y", "z"]].to_numpy()) if g is not None else None
-            missing = f"no state of {tracked}"
-        if body is None:
-            result = NotAvailable(missing)
-        else:
-            t, ib, ir = np.intersect1d(body[0], reference["t"].to_numpy(), return_indices=True)
-            error = np.linalg.norm(body[1][ib] - reference[["x", "y", "z"]].to_numpy()[ir], axis=1)
-            result = (tracked, t, error)
-    run.cache["error"] = result
-    return result
+        tracked = run.robots[0] if run.robots else "robot"
+        g = robot_frames(run, "state").get(tracked)
+        body = _track(g) if g is not None else None
+        missing = f"no state of {tracked}"
+    if body is None:
+        return NotAvailable(missing)
+    ref_t, ref_p = _track(_latest(reference))
+    t, ib, ir = np.intersect1d(body[0], ref_t, return_indices=True)
+    return tracked, t, np.linalg.norm(body[1][ib] - ref_p[ir], axis=1)
 
 
+@_cached("pairs")
 def pair_distances(run: Run) -> tuple[np.ndarray, list[tuple[str, str]], np.ndarray] | None:
     """(t, pairs, distances [pairs, T] in m) between robot centres; None with < 2 robots."""
-    if "pairs" in run.cache:
-        return run.cache["pairs"]
-    result = None
     pos = positions(run)
-    if pos is not None and len(pos[1]) >= 2:
-        t, robots, p = pos
-        index = list(combinations(range(len(robots)), 2))
-        i, j = (np.array(k) for k in zip(*index))
-        distances = np.linalg.norm(p[i] - p[j], axis=2)
-        result = (t, [(robots[a], robots[b]) for a, b in index], distances)
-    run.cache["pairs"] = result
-    return result
+    if pos is None or len(pos[1]) < 2:
+        return None
+    t, robots, p = pos
+    index = list(combinations(range(len(robots)), 2))
+    i, j = (np.array(k) for k in zip(*index))
+    distances = np.linalg.norm(p[i] - p[j], axis=2)
+    return t, [(robots[a], robots[b]) for a, b in index], distances
 
 
+@_cached("cables")
 def cable_angles(run: Run) -> tuple[np.ndarray, list[str], np.ndarray] | None:
     """(t, robots, angle of each cable from vertical [R, T] in deg); None without payload."""
-    if "cables" in run.cache:
-        return run.cache["cables"]
-    result = None
     pos, payload = positions(run), payload_positions(run)
-    if pos is not None and payload is not None:
-        t, ip, iq = np.intersect1d(pos[0], payload[0], return_indices=True)
-        d = pos[2][:, ip, :] - payload[1][iq][None, :, :]
-        with np.errstate(invalid="ignore", divide="ignore"):
-            cos = d[..., 2] / np.linalg.norm(d, axis=2)
-        result = (t, pos[1], np.degrees(np.arccos(np.clip(cos, -1.0, 1.0))))
-    run.cache["cables"] = result
-    return result
+    if pos is None or payload is None:
+        return None
+    t, ip, iq = np.intersect1d(pos[0], payload[0], return_indices=True)
+    d = pos[2][:, ip, :] - payload[1][iq][None, :, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        cos = d[..., 2] / np.linalg.norm(d, axis=2)
+    return t, pos[1], np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
 
 
+@_cached("mu")
 def allocated_forces(run: Run) -> dict[str, tuple[np.ndarray, np.ndarray]]:
     """robot -> (t, mu [T, 3] in N): the command's mu_desired, else the allocation's own row."""
-    if "mu" in run.cache:
-        return run.cache["mu"]
     out = {}
     commands = robot_frames(run, "command")
     for robot in run.robots:
@@ -270,13 +274,12 @@ def allocated_forces(run: Run) -> dict[str, tuple[np.ndarray, np.ndarray]]:
                 source = source()  # decoded only when the command cannot answer
             if source is None:
                 continue
-            source = source.drop_duplicates("t", keep="last").sort_values("t")
+            source = _latest(source)
             mu = source[["mu_x", "mu_y", "mu_z"]].to_numpy()
             keep = np.all(np.isfinite(mu), axis=1)
             if keep.any():
                 out[robot] = (source["t"].to_numpy()[keep], mu[keep])
                 break
-    run.cache["mu"] = out
     return out
 
 
@@ -350,10 +353,13 @@ def _tracking(run: Run, settle: float) -> dict:
         out["error_rms_settled_cm"] = 100 * _rms(after)
         out["error_max_settled_cm"] = 100 * float(np.max(after))
     else:
-        short = NotAvailable(f"run shorter than the {settle:g} s settling time")
-        out["error_rms_settled_cm"] = out["error_max_settled_cm"] = short
+        out["error_rms_settled_cm"] = out["error_max_settled_cm"] = _too_short(settle)
     out["error_final_cm"] = 100 * float(e[-1])
     return out
+
+
+def _too_short(settle: float) -> NotAvailable:
+    return NotAvailable(f"run shorter than the {settle:g} s settling time")
 
 
 def _safety(run: Run) -> dict:
@@ -406,9 +412,7 @@ def _constraints(run: Run, settle: float) -> dict:
         t, _, angles = cables
         out["cable_angle_max_deg"] = float(np.nanmax(angles))
         after = angles[:, t >= settle]
-        out["cable_angle_settled_deg"] = (
-            float(np.nanmean(after)) if after.size else NotAvailable(f"run shorter than the {settle:g} s settling time")
-        )
+        out["cable_angle_settled_deg"] = float(np.nanmean(after)) if after.size else _too_short(settle)
     return out
 
 
