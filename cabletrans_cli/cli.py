@@ -420,5 +420,57 @@ def _print_sitl_summary(result) -> None:
     out.print(f"{'log':<16}{result.log_path}", highlight=False, soft_wrap=True, markup=False)
 
 
+@app.command()
+def fly(
+    spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML) with robot URIs and a flight section.")],
+    dry_run: Annotated[
+        bool,
+        typer.Option("--dry-run", help="Connect, run the preflight (parameter upload and read-back, mocap) and stop: no takeoff, setpoint or arming command is sent."),
+    ] = False,
+    out_path: Annotated[
+        Optional[Path], typer.Option("--out", help="MCAP log to write \\[default: logs/NAME-flight-TIME.mcap].")
+    ] = None,
+    cache: Annotated[
+        Path, typer.Option("--cache", help="cflib's TOC cache folder (reconnects skip the TOC download).")
+    ] = Path(".cache/cflib"),
+):
+    """Fly the spec on Crazyflies (radio://) or the SITL (udp://127.0.0.1): take off with the single-robot controller, switch to the payload controller once every cable is taut, track the payload reference, switch back and land (docs/flight.md).
+
+    Any fault (Ctrl-C, a lost link, a mocap gap, low battery, an error) lands the team; robots that cannot be reached get an emergency stop. Exit codes: 0 flown (or dry run passed), 1 aborted or preflight failed, 2 bad input, 130 Ctrl-C.
+    """
+
+    def run():
+        from cabletrans_cli.build import check_allocation_at_hover
+        from cabletrans_cli.flight.run import Flight
+        from cabletrans_cli.spec import load_spec
+
+        exp = load_spec(spec)
+        check_allocation_at_hover(exp, str(spec))
+
+        def say(line: str) -> None:
+            out.print(line, highlight=False, markup=False, soft_wrap=True)
+            sys.stdout.flush()
+
+        log_path = out_path or _flight_log_path(exp)
+        result = Flight(exp, log_path, dry_run=dry_run, say=say, cache_dir=cache).run()
+        colour = "green" if result.status.exit_code == 0 else "red"
+        out.print(f"[{colour}]{escape(result.status.value)}[/]" + (
+            f" ({escape(result.message)})" if result.message and result.message not in result.status.value else ""),
+            highlight=False, soft_wrap=True)
+        out.print(f"{'log':<9}{result.log_path}", highlight=False, soft_wrap=True, markup=False)
+        raise typer.Exit(result.status.exit_code)
+
+    _guard(run)
+
+
+def _flight_log_path(exp) -> Path:
+    stem = f"{exp.name}-flight-{datetime.now():%Y%m%d-%H%M%S}"
+    path, k = Path("logs") / f"{stem}.mcap", 1
+    while path.exists():
+        k += 1
+        path = Path("logs") / f"{stem}-{k}.mcap"
+    return path
+
+
 if __name__ == "__main__":
     sys.exit(app())

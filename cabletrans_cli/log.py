@@ -365,6 +365,7 @@ class LogWriter:
         allocation: str,
         implementation: str,
         extra_metadata: Mapping[str, str] | None = None,
+        extra_topics: Mapping[str, dict] | None = None,
         chunk_bytes: int = 512 * 1024,
         flush_interval_s: float = 1.0,
         fsync: bool | None = None,
@@ -447,6 +448,14 @@ class LogWriter:
             self._ch_events = channel(EVENTS, EVENTS)
             self._ch_summary = channel(SUMMARY, SUMMARY)
             self._ch_scene = channel(SCENE, SCENE)
+            # topics beyond the contract (e.g. a flight's raw mocap frames), each with its schema
+            self._ch_extra: dict[str, int] = {}
+            for topic, schema in (extra_topics or {}).items():
+                if topic in TOPIC_SCHEMAS or topic.startswith("/robots/"):
+                    raise ValueError(f"extra topic {topic!r} would shadow a contract topic")
+                name = str(schema.get("title") or topic)
+                schema_id = self._mcap.register_schema(name, SCHEMA_ENCODING, orjson.dumps({"$schema": _DRAFT, **schema}))
+                self._ch_extra[topic] = self._mcap.register_channel(topic, MESSAGE_ENCODING, schema_id, {})
             self._file.flush()
         except BaseException:
             self._file.close()
@@ -545,6 +554,10 @@ class LogWriter:
 
     def summary(self, t_ns: int, summary: Mapping[str, Any]) -> None:
         self._add(self._ch_summary, t_ns, _dumps(summary, _default_free, _OPT_FREE))
+
+    def message(self, topic: str, t_ns: int, message: Mapping[str, Any]) -> None:
+        """A message on one of the `extra_topics` given to the constructor."""
+        self._add(self._ch_extra[topic], t_ns, _dumps(message, _default_free, _OPT_FREE))
 
     def scene(self, t_ns: int, update: Mapping[str, Any]) -> None:
         """A foxglove.SceneUpdate message (see cabletrans_cli.scene) for Foxglove's 3D panel."""

@@ -5,6 +5,8 @@ Protocol (docs/sitl.md): every datagram is one JSON object. A client sends
   {"cmd": "unsubscribe"}
   {"cmd": "pause", "seconds": 1.5}     stop the stream for everyone (no seconds: until resume)
   {"cmd": "resume"}
+  {"cmd": "mute", "robot": "cf2", "seconds": 3}   (fault tests: that robot's endpoint goes silent;
+  {"cmd": "unmute", "robot": "cf2"}                no seconds: until unmute; see SitlServer.mute)
 and receives frames at 100 Hz while subscribed and not paused:
   {"type": "frame", "seq": 17, "t": 0.17, "stamp": 1765690000.17,
    "robots": {"cf1": {"position": [x, y, z], "orientation": [x, y, z, w]}, ...},
@@ -28,8 +30,9 @@ MAX_DATAGRAM = 65507
 class MocapStream:
     """The server side: owned by the SITL loop, never blocks."""
 
-    def __init__(self, sock: socket.socket, robots: list[str], rate: float = RATE):
+    def __init__(self, sock: socket.socket, robots: list[str], rate: float = RATE, mute=None):
         self.sock = sock
+        self.mute = mute  # (robot name, seconds or None for ever, or 0 to unmute, t) -> error text or None
         self.robots = robots
         self.period = 1.0 / rate
         self.clients: list[tuple] = []
@@ -77,9 +80,16 @@ class MocapStream:
             self.paused_until = -math.inf
             self.events.append((t, "mocap_resume", {}))
             self._answer(sender, {"ok": True, "cmd": command})
+        elif command in ("mute", "unmute") and self.mute is not None:
+            seconds = 0.0 if command == "unmute" else message.get("seconds")
+            if seconds is not None and not (isinstance(seconds, (int, float)) and seconds >= 0 and math.isfinite(seconds)):
+                self._answer(sender, {"ok": False, "cmd": command, "error": "seconds must be a number >= 0"})
+                return
+            error = self.mute(message.get("robot"), seconds, t)
+            self._answer(sender, {"ok": error is None, "cmd": command, **({"error": error} if error else {})})
         else:
             self.bad += 1
-            self._answer(sender, {"ok": False, "error": "expected a JSON object with cmd subscribe, unsubscribe, pause or resume"})
+            self._answer(sender, {"ok": False, "error": "expected a JSON object with cmd subscribe, unsubscribe, pause, resume, mute or unmute"})
 
     def _answer(self, sender, message: dict) -> None:
         try:
@@ -144,6 +154,13 @@ class MocapClient:
 
     def resume(self) -> dict:
         return self.request("resume")
+
+    def mute(self, robot: str, seconds: float | None = None) -> dict:
+        """Silence one robot's endpoint (a dropped link), for that long or until unmute."""
+        return self.request("mute", robot=robot, **({} if seconds is None else {"seconds": seconds}))
+
+    def unmute(self, robot: str) -> dict:
+        return self.request("unmute", robot=robot)
 
     def frame(self, timeout: float | None = None) -> dict:
         """The next frame; raises TimeoutError when none comes in time."""

@@ -116,7 +116,10 @@ class Counters:
     bad: int = 0  # malformed or unknown packets
     unsupported: int = 0  # well-formed, but a service the SITL does not model
     dropped: int = 0  # streamed datagrams dropped on purpose
-    extpos: int = 0  # external position / pose packets for this robot
+    muted: int = 0  # datagrams lost while the endpoint was muted (a fault test's broken link)
+    extpos: int = 0  # external positions / poses of this robot
+    team_positions: int = 0  # packed positions of the other team members (ctrlTeam.idK)
+    payload_positions: int = 0  # packed positions of the payload (ctrlTeam.payloadId)
     setpoints: int = 0
 
 
@@ -153,7 +156,8 @@ class VirtualCrazyflie:
         self.input = ffi.new("ct_input *")
         self.output = ffi.new("ct_output *")
         lib.ct_reset(self.cstate)
-        self.stock_params = {p.full_name: p.default for p in table.params if p.home == tv.STOCK}
+        # values that live outside ct_params: the stock firmware's and the on-board glue's
+        self.stock_params = {p.full_name: p.default for p in table.params if p.home in (tv.STOCK, tv.GLUE)}
         self._param_get: list[Callable] = []
         self._param_set: list[Callable] = []
         for p in table.params:
@@ -176,7 +180,8 @@ class VirtualCrazyflie:
         self.armed = True  # the Crazyflie 2.1 arms itself
         self.estop_deadline = math.inf  # emergency-stop watchdog
         self.controller = self._controller_for(int(self.stock_params["stabilizer.controller"]))
-        self._reanchor = False  # set by a controller switch, handled on the next tick
+        self._reanchor = False  # a controller switch before the first tick, handled then
+        self._last_measurement: Measurement | None = None
         self._last_tracked = (_ZERO, _ZERO, 0.0)  # position, velocity, yaw at the last tick
         self.now = 0.0  # s, time of the last control tick
         self.mode = MODE_SINGLE
@@ -189,6 +194,7 @@ class VirtualCrazyflie:
         self.peer_positions: dict[int, tuple] = {}
 
         # link
+        self.muted_until = -math.inf  # s; see SitlServer.mute
         self.client = None  # (host, port) of the last sender
         self.last_rx = -math.inf
         self.blocks: dict[int, LogBlock] = {}
@@ -214,7 +220,9 @@ class VirtualCrazyflie:
         if boot != "spec":
             return
         from cabletrans_cli import firmware
+        from cabletrans_cli.flight.layout import glue_values
 
+        self.stock_params.update(glue_values(exp))
         spec = firmware.parameters(exp, self.index, self.has_payload)
         if self.has_payload:
             ffi.memmove(self.params, spec, ffi.sizeof("ct_params"))
@@ -434,7 +442,23 @@ class VirtualCrazyflie:
         self.event(now, "controller_switch", value=value, previous=self.controller, controller=wanted)
         self.controller = wanted
         lib.ct_reset(self.cstate)  # as controllerInit on board
-        self._reanchor = True  # the high-level commander restarts at the new tracked body
+        self._anchor_to_tracked(now)
+
+    def _anchor_to_tracked(self, now: float) -> None:
+        """At a controller switch the high-level commander restarts at the body the new
+        controller tracks, at once: a high-level command that follows the switch before the
+        next tick then starts from there too."""
+        m = self._last_measurement
+        if m is None:
+            self._reanchor = True
+            return
+        position, velocity = self.tracked(m)
+        yaw = _yaw_of(m.robot.attitude)
+        self._last_tracked = (position, velocity, yaw)
+        if self.planner.state is PlannerState.flying:
+            self.planner.hold(now, position, self.yaw_target)
+        else:
+            self.planner.tell_state(position, velocity, yaw)
 
     # logging
 
@@ -733,8 +757,17 @@ class VirtualCrazyflie:
     def _packed_position(self, ident: int, position) -> None:
         if ident == self.address_id:
             self._ext_position(position)
-        else:
-            self.peer_positions[ident] = position
+            return
+        self.peer_positions[ident] = position
+        # counted by what the uploaded team layout says the id is, as the glue would use it
+        if ident and ident == self.stock_params["ctrlTeam.payloadId"]:
+            self.counters.payload_positions += 1
+        elif ident and ident in self._team_ids():
+            self.counters.team_positions += 1
+
+    def _team_ids(self) -> set:
+        size = min(max(int(self.params.team_size), 0), 10)
+        return {self.stock_params[f"ctrlTeam.id{k}"] for k in range(size)}
 
     def _supervisor(self, pk: Packet, now: float):
         data = pk.data
@@ -802,6 +835,7 @@ class VirtualCrazyflie:
     def control(self, t: float, dt: float, m: Measurement) -> tuple[float, float, float, float]:
         """One control tick: the active setpoint through the C controller -> motor forces (N)."""
         self._fill_input(m)
+        self._last_measurement = m
         position, velocity = self.tracked(m)
         yaw_now = _yaw_of(m.robot.attitude)
         self.now = t
@@ -1069,6 +1103,8 @@ _LOG_SOURCES: dict[str, Callable[[VirtualCrazyflie], float]] = {
     "ctOut.mode": lambda r: r.mode,
     "ctrlPayload.qpUs": lambda r: r.last_tick_us if r.mode == MODE_PAYLOAD else 0.0,
     "sitl.extPos": lambda r: r.counters.extpos,
+    "sitl.teamPos": lambda r: r.counters.team_positions,
+    "sitl.payloadPos": lambda r: r.counters.payload_positions,
     "sitl.badPk": lambda r: r.counters.bad,
     "sitl.dropped": lambda r: r.counters.dropped,
 }

@@ -117,14 +117,9 @@ def endpoints(exp, base_port: int) -> list[tuple[str, str]]:
 
 def address_id(robot, index: int) -> int:
     """The id packed external positions use: the last byte of the spec's radio address."""
-    uri = robot.uri or ""
-    tail = uri.rsplit("/", 1)[-1]
-    if uri.startswith("radio://") and len(tail) == 10:
-        try:
-            return int(tail[-2:], 16)
-        except ValueError:
-            pass
-    return index + 1
+    from cabletrans_cli.flight.layout import robot_id
+
+    return robot_id(robot, index)
 
 
 def floor_height(exp, state: State) -> float:
@@ -194,7 +189,7 @@ class SitlServer:
                 self._selector.register(sock, selectors.EVENT_READ, robot)
             mocap_sock = self._bind(self.config.mocap)
             self.sockets.append(mocap_sock)
-            self.mocap = MocapStream(mocap_sock, self.names)
+            self.mocap = MocapStream(mocap_sock, self.names, mute=self.mute)
             self._selector.register(mocap_sock, selectors.EVENT_READ, self.mocap)
         except BaseException:
             self._close()
@@ -262,6 +257,17 @@ class SitlServer:
     def stop(self, status: Status = Status.interrupted) -> None:
         self._stop = status
 
+    def mute(self, name, seconds: float | None, t: float) -> str | None:
+        """Fault tests: robot `name`'s endpoint neither hears nor answers, as if its radio link
+        broke, for `seconds` (None: until unmuted; 0: unmute now). Its firmware runs on and
+        reacts as on board (the commander watchdog, the link-loss reset of its log blocks)."""
+        if name not in self.names:
+            return f"no robot named {name!r}"
+        robot = self.robots[self.names.index(name)]
+        robot.muted_until = math.inf if seconds is None else t + seconds
+        self.log.event(round(t * 1e9), "mute" if seconds != 0 else "unmute", {"robot": name, "seconds": seconds})
+        return None
+
     def _boot(self) -> None:
         for robot, m in zip(self.robots, self._measurements()):
             robot.boot_hover(0.0, m)
@@ -320,6 +326,9 @@ class SitlServer:
                     break
                 except OSError:
                     break  # e.g. ICMP errors surfacing on Linux: nothing to do
+                if getattr(owner, "muted_until", -math.inf) > t:
+                    owner.counters.muted += 1  # a broken link: the robot never hears it
+                    continue
                 try:
                     replies = owner.handle(data, sender, t)
                 except Exception as exc:  # noqa: BLE001 - a bug must not take the endpoint down
@@ -347,7 +356,10 @@ class SitlServer:
             self._log_samples(t)
         self.mocap.tick(t, state)
         for robot, sock in zip(self.robots, self.sockets):
-            for packet in robot.log_packets(t):
+            packets = robot.log_packets(t)
+            if robot.muted_until > t:
+                continue
+            for packet in packets:
                 try:
                     sock.sendto(packet, robot.client)
                 except OSError:
@@ -461,8 +473,11 @@ class SitlServer:
                 "bad_packets": robot.counters.bad,
                 "unsupported_packets": robot.counters.unsupported,
                 "dropped": robot.counters.dropped,
+                "muted": robot.counters.muted,
                 "setpoints": robot.counters.setpoints,
                 "external_positions": robot.counters.extpos,
+                "team_positions": robot.counters.team_positions,
+                "payload_positions": robot.counters.payload_positions,
                 "emergency_stopped": robot.locked,
             }
             for robot in self.robots

@@ -56,7 +56,7 @@ class Param:
     name: str
     type: VarType
     readonly: bool
-    home: str  # PARAMS or STOCK
+    home: str  # PARAMS, GLUE or STOCK
     field: str | None  # C member path in ct_params, e.g. payload_kp.x
     default: float
     minimum: float
@@ -134,6 +134,7 @@ _FIELD = re.compile(r"[A-Za-z_][A-Za-z0-9_]*(\[[0-9]+\])*(\.[A-Za-z_][A-Za-z0-9_
 _ARITY = {
     "CT_PARAM": 10,
     "CT_PARAM_STOCK": 9,
+    "CT_PARAM_GLUE": 9,
     "CT_LOG": 7,
     "CT_LOG_GLUE": 5,
     "CT_LOG_STOCK": 5,
@@ -251,7 +252,7 @@ def _param(macro, ident, group, name, vtype, args) -> Param:
         if not _FIELD.fullmatch(field):
             raise ValueError(f"{field!r} is not a member path")
     else:
-        field, rest, home = None, args[4:], STOCK
+        field, rest, home = None, args[4:], GLUE if macro == "CT_PARAM_GLUE" else STOCK
     default, low, high = (_number(a) for a in rest[:3])
     if not low <= default <= high:
         raise ValueError(f"default {default:g} of {group}.{name} is outside [{low:g}, {high:g}]")

@@ -35,6 +35,7 @@
 #define CT_PARAM(group, name, type, access, field, value, min, max, unit, meaning) \
   CT_CHECK_NAME(p_, group, name) CT_CHECK_FIELD(ct_params, p_##group, name, type, field)
 #define CT_PARAM_STOCK(group, name, type, access, value, min, max, unit, meaning) CT_CHECK_NAME(p_, group, name)
+#define CT_PARAM_GLUE(group, name, type, access, value, min, max, unit, meaning) CT_CHECK_NAME(p_, group, name)
 #define CT_LOG(group, name, type, st, field, unit, meaning) \
   CT_CHECK_NAME(l_, group, name) CT_CHECK_FIELD(CT_STRUCT_OF_##st, l_##group, name, type, field)
 #define CT_LOG_GLUE(group, name, type, unit, meaning) CT_CHECK_NAME(l_, group, name)
@@ -43,6 +44,7 @@
 #include "cabletrans_vars.def"
 #undef CT_PARAM
 #undef CT_PARAM_STOCK
+#undef CT_PARAM_GLUE
 #undef CT_LOG
 #undef CT_LOG_GLUE
 #undef CT_LOG_STOCK
@@ -57,6 +59,8 @@ static const ct_var_info table[] = {
   CT_ENTRY(group, name, 1, type, CT_RO_##access, CT_HOME_PARAMS, (int)offsetof(ct_params, field), value, min, max)
 #define CT_PARAM_STOCK(group, name, type, access, value, min, max, unit, meaning) \
   CT_ENTRY(group, name, 1, type, CT_RO_##access, CT_HOME_STOCK, -1, value, min, max)
+#define CT_PARAM_GLUE(group, name, type, access, value, min, max, unit, meaning) \
+  CT_ENTRY(group, name, 1, type, CT_RO_##access, CT_HOME_GLUE, -1, value, min, max)
 #define CT_LOG(group, name, type, st, field, unit, meaning)
 #define CT_LOG_GLUE(group, name, type, unit, meaning)
 #define CT_LOG_STOCK(group, name, type, unit, meaning)
@@ -64,12 +68,14 @@ static const ct_var_info table[] = {
 #include "cabletrans_vars.def"
 #undef CT_PARAM
 #undef CT_PARAM_STOCK
+#undef CT_PARAM_GLUE
 #undef CT_LOG
 #undef CT_LOG_GLUE
 #undef CT_LOG_STOCK
 #undef CT_LOG_SITL
 #define CT_PARAM(group, name, type, access, field, value, min, max, unit, meaning)
 #define CT_PARAM_STOCK(group, name, type, access, value, min, max, unit, meaning)
+#define CT_PARAM_GLUE(group, name, type, access, value, min, max, unit, meaning)
 #define CT_LOG(group, name, type, st, field, unit, meaning) \
   CT_ENTRY(group, name, 0, type, 1, CT_HOME_OF_##st, (int)offsetof(CT_STRUCT_OF_##st, field), 0, 0, 0)
 #define CT_LOG_GLUE(group, name, type, unit, meaning) CT_ENTRY(group, name, 0, type, 1, CT_HOME_GLUE, -1, 0, 0, 0)

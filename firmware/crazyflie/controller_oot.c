@@ -1,0 +1,249 @@
+/*
+ * The payload cascade as crazyflie-firmware's out-of-tree controller (CONFIG_CONTROLLER_OOT).
+ *
+ * stabilizer.controller selects it (5 or 6 depending on the firmware release, see
+ * docs/flight.md); any other value runs a stock controller, which the flight uses for
+ * takeoff and landing. This file only moves data between the firmware and the library:
+ *
+ *   own state      state->position, velocity, attitudeQuaternion; sensors->gyro (deg/s)
+ *   payload        peer localization entry of id ctrlTeam.payloadId (packed external
+ *                  positions from the mocap host); velocity by differencing its updates
+ *   team           peer localization entries of ids ctrlTeam.id0 .. id9 (own row: own state)
+ *   reference      setpoint->position, velocity, acceleration, attitude.yaw (the payload's)
+ *   output         thrust and torques (controlModeForceTorque); the firmware mixes them
+ *
+ * Parameters and log variables are the lines of cabletrans_vars.def, expanded here into the
+ * stock PARAM_ADD / LOG_ADD entries; entries kept by the stock firmware or only by the SITL
+ * expand to nothing. It cannot be compiled in this repository (it needs crazyflie-firmware's
+ * headers and build); the library it calls is compiled and tested here, also for Cortex-M4.
+ */
+#include <math.h>
+#include <string.h>
+
+#include "FreeRTOS.h"
+#include "task.h"
+
+#include "controller.h"
+#include "log.h"
+#include "param.h"
+#include "peer_localization.h"
+#include "stabilizer_types.h"
+#include "usec_time.h"
+
+#include "cabletrans.h"
+
+#define CT_RATE RATE_500_HZ
+#define DEG_TO_RAD 0.017453292519943295f
+
+static ct_params s_params;
+static ct_state s_state;
+static ct_input s_input;
+static ct_output s_output;
+
+/* values kept by this glue (CT_PARAM_GLUE / CT_LOG_GLUE lines), named ct_glue_<group>_<name> */
+static uint8_t ct_glue_ctrlTeam_id0, ct_glue_ctrlTeam_id1, ct_glue_ctrlTeam_id2, ct_glue_ctrlTeam_id3,
+    ct_glue_ctrlTeam_id4, ct_glue_ctrlTeam_id5, ct_glue_ctrlTeam_id6, ct_glue_ctrlTeam_id7,
+    ct_glue_ctrlTeam_id8, ct_glue_ctrlTeam_id9, ct_glue_ctrlTeam_payloadId;
+static uint8_t ct_glue_ctOut_mode;     /* 2 while this controller drives the motors */
+static float ct_glue_ctrlPayload_qpUs; /* us of the last tick */
+
+static const uint8_t *const team_ids[CT_MAX_ROBOTS] = {
+    &ct_glue_ctrlTeam_id0, &ct_glue_ctrlTeam_id1, &ct_glue_ctrlTeam_id2, &ct_glue_ctrlTeam_id3,
+    &ct_glue_ctrlTeam_id4, &ct_glue_ctrlTeam_id5, &ct_glue_ctrlTeam_id6, &ct_glue_ctrlTeam_id7,
+    &ct_glue_ctrlTeam_id8, &ct_glue_ctrlTeam_id9,
+};
+
+static struct {
+  uint32_t timestamp; /* ticks of the payload's last peer-localization update */
+  ct_vec3 position;
+  ct_vec3 velocity;
+  bool have_position;
+} payload_track;
+
+void appMain(void)
+{
+  /* the app layer wants an entry point; the controller runs in the stabilizer task */
+  while (1) {
+    vTaskDelay(M2T(2000));
+  }
+}
+
+void controllerOutOfTreeInit(void)
+{
+  /* table defaults first, as the SITL boots them; the flight uploads the spec's values */
+#define CT_PARAM(group, name, type, access, field, value, min, max, unit, meaning) s_params.field = (value);
+#define CT_PARAM_STOCK(group, name, type, access, value, min, max, unit, meaning)
+#define CT_PARAM_GLUE(group, name, type, access, value, min, max, unit, meaning)
+#define CT_LOG(group, name, type, st, field, unit, meaning)
+#define CT_LOG_GLUE(group, name, type, unit, meaning)
+#define CT_LOG_STOCK(group, name, type, unit, meaning)
+#define CT_LOG_SITL(group, name, type, unit, meaning)
+#define CT_PARAM_GROUP_START(group)
+#define CT_PARAM_GROUP_STOP(group)
+#define CT_LOG_GROUP_START(group)
+#define CT_LOG_GROUP_STOP(group)
+  static bool defaults_done = false;
+  if (!defaults_done) {
+#include "cabletrans_vars.def"
+    defaults_done = true;
+  }
+#undef CT_PARAM
+#undef CT_PARAM_STOCK
+#undef CT_PARAM_GLUE
+#undef CT_LOG
+#undef CT_LOG_GLUE
+#undef CT_LOG_STOCK
+#undef CT_LOG_SITL
+#undef CT_PARAM_GROUP_START
+#undef CT_PARAM_GROUP_STOP
+#undef CT_LOG_GROUP_START
+#undef CT_LOG_GROUP_STOP
+  s_params.dt = 1.0f / CT_RATE;
+  /* called on every switch to this controller: start without memory (integrals, warm start) */
+  ct_reset(&s_state);
+  payload_track.have_position = false;
+}
+
+bool controllerOutOfTreeTest(void)
+{
+  return true;
+}
+
+static void set_vec(ct_vec3 *v, float x, float y, float z)
+{
+  v->x = x;
+  v->y = y;
+  v->z = z;
+}
+
+static void read_payload(void)
+{
+  const peerLocalizationOtherPosition_t *p = ct_glue_ctrlTeam_payloadId
+      ? peerLocalizationGetPositionByID(ct_glue_ctrlTeam_payloadId) : NULL;
+  if (p == NULL) {
+    return; /* no frame yet: the flight only switches here once the mocap check passed */
+  }
+  if (payload_track.have_position && p->pos.timestamp != payload_track.timestamp) {
+    const float dt = (float)(p->pos.timestamp - payload_track.timestamp) / (float)configTICK_RATE_HZ;
+    if (dt > 0.0f) {
+      set_vec(&payload_track.velocity, (p->pos.x - payload_track.position.x) / dt,
+              (p->pos.y - payload_track.position.y) / dt, (p->pos.z - payload_track.position.z) / dt);
+    }
+  } else if (!payload_track.have_position) {
+    set_vec(&payload_track.velocity, 0.0f, 0.0f, 0.0f);
+  }
+  set_vec(&payload_track.position, p->pos.x, p->pos.y, p->pos.z);
+  payload_track.timestamp = p->pos.timestamp;
+  payload_track.have_position = true;
+}
+
+void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const sensorData_t *sensors,
+                         const state_t *state, const stabilizerStep_t stabilizerStep)
+{
+  if (!RATE_DO_EXECUTE(CT_RATE, stabilizerStep)) {
+    return;
+  }
+  const uint64_t start = usecTimestamp();
+  ct_input *in = &s_input;
+  set_vec(&in->position, state->position.x, state->position.y, state->position.z);
+  set_vec(&in->velocity, state->velocity.x, state->velocity.y, state->velocity.z);
+  in->attitude.x = state->attitudeQuaternion.x;
+  in->attitude.y = state->attitudeQuaternion.y;
+  in->attitude.z = state->attitudeQuaternion.z;
+  in->attitude.w = state->attitudeQuaternion.w;
+  set_vec(&in->body_rate, sensors->gyro.x * DEG_TO_RAD, sensors->gyro.y * DEG_TO_RAD, sensors->gyro.z * DEG_TO_RAD);
+
+  read_payload();
+  in->payload_position = payload_track.position;
+  in->payload_velocity = payload_track.velocity;
+  for (int k = 0; k < s_params.team_size && k < CT_MAX_ROBOTS; k++) {
+    if (k == s_params.index) {
+      in->team_positions[k] = in->position;
+      continue;
+    }
+    const peerLocalizationOtherPosition_t *p = peerLocalizationGetPositionByID(*team_ids[k]);
+    if (p != NULL) {
+      set_vec(&in->team_positions[k], p->pos.x, p->pos.y, p->pos.z);
+    }
+  }
+
+  set_vec(&in->ref_position, setpoint->position.x, setpoint->position.y, setpoint->position.z);
+  set_vec(&in->ref_velocity, setpoint->velocity.x, setpoint->velocity.y, setpoint->velocity.z);
+  set_vec(&in->ref_acceleration, setpoint->acceleration.x, setpoint->acceleration.y, setpoint->acceleration.z);
+  in->ref_yaw = setpoint->attitude.yaw * DEG_TO_RAD;
+
+  ct_payload_update(&s_params, &s_state, in, &s_output);
+
+  control->controlMode = controlModeForceTorque;
+  control->thrustSi = s_output.thrust;
+  control->torqueX = s_output.torque.x;
+  control->torqueY = s_output.torque.y;
+  control->torqueZ = s_output.torque.z;
+  ct_glue_ctOut_mode = 2;
+  ct_glue_ctrlPayload_qpUs = (float)(usecTimestamp() - start);
+}
+
+/* -- parameters and log variables: cabletrans_vars.def through the stock frameworks ---------
+   Groups are dispatched by name, CT_PG_<group> / CT_LG_<group>: stock groups are the stock
+   firmware's own and expand to nothing here. */
+#define CT_ACCESS_RW 0
+#define CT_ACCESS_RO PARAM_RONLY
+
+#define CT_PG_stabilizer(x)
+#define CT_PG_ctrlRobot(x) x
+#define CT_PG_ctrlAtt(x) x
+#define CT_PG_ctrlPos(x) x
+#define CT_PG_ctrlPayload(x) x
+#define CT_PG_ctrlQp(x) x
+#define CT_PG_ctrlPlanes(x) x
+#define CT_PG_ctrlTeam(x) x
+#define CT_LG_stateEstimate(x)
+#define CT_LG_ctrltarget(x)
+#define CT_LG_pm(x)
+#define CT_LG_motor(x)
+#define CT_LG_supervisor(x)
+#define CT_LG_ext_pos(x)
+#define CT_LG_sitl(x)
+#define CT_LG_ctOut(x) x
+#define CT_LG_ctrlPayload(x) x
+
+#define CT_PARAM_GROUP_START(group) CT_PG_##group(PARAM_GROUP_START(group))
+#define CT_PARAM_GROUP_STOP(group) CT_PG_##group(PARAM_GROUP_STOP(group))
+#define CT_PARAM(group, name, type, access, field, value, min, max, unit, meaning) \
+  PARAM_ADD(PARAM_##type | CT_ACCESS_##access, name, &s_params.field)
+#define CT_PARAM_STOCK(group, name, type, access, value, min, max, unit, meaning)
+#define CT_PARAM_GLUE(group, name, type, access, value, min, max, unit, meaning) \
+  PARAM_ADD(PARAM_##type | CT_ACCESS_##access, name, &ct_glue_##group##_##name)
+#define CT_LOG_GROUP_START(group)
+#define CT_LOG_GROUP_STOP(group)
+#define CT_LOG(group, name, type, st, field, unit, meaning)
+#define CT_LOG_GLUE(group, name, type, unit, meaning)
+#define CT_LOG_STOCK(group, name, type, unit, meaning)
+#define CT_LOG_SITL(group, name, type, unit, meaning)
+#include "cabletrans_vars.def"
+#undef CT_PARAM_GROUP_START
+#undef CT_PARAM_GROUP_STOP
+#undef CT_PARAM
+#undef CT_PARAM_STOCK
+#undef CT_PARAM_GLUE
+#undef CT_LOG_GROUP_START
+#undef CT_LOG_GROUP_STOP
+#undef CT_LOG
+#undef CT_LOG_GLUE
+#undef CT_LOG_STOCK
+#undef CT_LOG_SITL
+
+#define CT_STRUCT_input s_input
+#define CT_STRUCT_output s_output
+#define CT_PARAM_GROUP_START(group)
+#define CT_PARAM_GROUP_STOP(group)
+#define CT_PARAM(group, name, type, access, field, value, min, max, unit, meaning)
+#define CT_PARAM_STOCK(group, name, type, access, value, min, max, unit, meaning)
+#define CT_PARAM_GLUE(group, name, type, access, value, min, max, unit, meaning)
+#define CT_LOG_GROUP_START(group) CT_LG_##group(LOG_GROUP_START(group))
+#define CT_LOG_GROUP_STOP(group) CT_LG_##group(LOG_GROUP_STOP(group))
+#define CT_LOG(group, name, type, st, field, unit, meaning) LOG_ADD(LOG_##type, name, &CT_STRUCT_##st.field)
+#define CT_LOG_GLUE(group, name, type, unit, meaning) LOG_ADD(LOG_##type, name, &ct_glue_##group##_##name)
+#define CT_LOG_STOCK(group, name, type, unit, meaning)
+#define CT_LOG_SITL(group, name, type, unit, meaning)
+#include "cabletrans_vars.def"
