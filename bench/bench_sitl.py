@@ -28,10 +28,8 @@ import argparse
 import json
 import os
 import platform
-import random
 import resource
 import signal
-import socket
 import statistics
 import subprocess
 import sys
@@ -43,6 +41,8 @@ from pathlib import Path
 import yaml
 
 from common import MASS_PER_ROBOT, ROOT, cpu_model, markdown_table, ring_robots
+
+from cabletrans_cli.sitl.server import free_base_port
 
 SEED = ROOT / "experiments" / "paper_hover_qp.yaml"
 CONTROL_RATE = 500.0
@@ -59,24 +59,6 @@ def four_robot_spec(folder: Path) -> Path:
     path = folder / "four.yaml"
     path.write_text(yaml.safe_dump(spec))
     return path
-
-
-def free_base_port(robots: int) -> int:
-    for _ in range(100):
-        base = random.randrange(20000, 60000)
-        sockets = []
-        try:
-            for port in range(base - 1, base + robots):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                sockets.append(s)
-                s.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in sockets:
-                s.close()
-    raise RuntimeError("no free UDP ports")
 
 
 def run_once(spec: Path, robots: int, duration: float, folder: Path) -> dict:

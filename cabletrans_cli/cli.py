@@ -227,9 +227,10 @@ def _print_report(report) -> None:
     out.print(f"report   {report.html_path}", highlight=False, soft_wrap=True, markup=False)
 
 
-def default_log_path(exp) -> Path:
-    """logs/NAME-ALLOCATION-TIME.mcap, never an existing file (runs may start in one second)."""
-    stem = f"{exp.name}-{exp.controller.allocation}-{datetime.now():%Y%m%d-%H%M%S}"
+def default_log_path(exp, tag: str | None = None) -> Path:
+    """logs/NAME-TAG-TIME.mcap (TAG: the allocation, or sitl / flight), never an existing file:
+    runs may start within one second."""
+    stem = f"{exp.name}-{tag or exp.controller.allocation}-{datetime.now():%Y%m%d-%H%M%S}"
     path, k = Path("logs") / f"{stem}.mcap", 1
     while path.exists():
         k += 1
@@ -359,7 +360,7 @@ def sitl(
         if not 1 <= mocap <= 65535 or port <= mocap < port + n:
             raise InputError(f"--mocap-port {mocap}: choose a port from 1 to 65535 outside the robots' {port}-{port + n - 1}.")
         config = SitlConfig(
-            log_path=out_path or _sitl_log_path(exp),
+            log_path=out_path or default_log_path(exp, "sitl"),
             base_port=port,
             mocap_port=mocap,
             duration=duration or None,
@@ -381,15 +382,6 @@ def sitl(
         raise typer.Exit(result.status.exit_code)
 
     _guard(run)
-
-
-def _sitl_log_path(exp) -> Path:
-    stem = f"{exp.name}-sitl-{datetime.now():%Y%m%d-%H%M%S}"
-    path, k = Path("logs") / f"{stem}.mcap", 1
-    while path.exists():
-        k += 1
-        path = Path("logs") / f"{stem}-{k}.mcap"
-    return path
 
 
 def _print_sitl_summary(result) -> None:
@@ -451,7 +443,7 @@ def fly(
             out.print(line, highlight=False, markup=False, soft_wrap=True)
             sys.stdout.flush()
 
-        log_path = out_path or _flight_log_path(exp)
+        log_path = out_path or default_log_path(exp, "flight")
         result = Flight(exp, log_path, dry_run=dry_run, say=say, cache_dir=cache).run()
         colour = "green" if result.status.exit_code == 0 else "red"
         out.print(f"[{colour}]{escape(result.status.value)}[/]" + (
@@ -461,15 +453,6 @@ def fly(
         raise typer.Exit(result.status.exit_code)
 
     _guard(run)
-
-
-def _flight_log_path(exp) -> Path:
-    stem = f"{exp.name}-flight-{datetime.now():%Y%m%d-%H%M%S}"
-    path, k = Path("logs") / f"{stem}.mcap", 1
-    while path.exists():
-        k += 1
-        path = Path("logs") / f"{stem}-{k}.mcap"
-    return path
 
 
 if __name__ == "__main__":

@@ -18,7 +18,8 @@ import yaml
 
 from cabletrans_cli.log import read_log
 from cabletrans_cli.sitl.mocap import MocapClient
-from test_sitl import free_base_port, sitl
+from cabletrans_cli.sitl.server import free_base_port
+from test_sitl import sitl
 
 ROOT = Path(__file__).resolve().parent.parent
 SPEC = ROOT / "experiments" / "paper_hover_qp.yaml"

@@ -8,7 +8,6 @@ speed belongs to bench/bench_sitl.py.
 import math
 import os
 import queue
-import random
 import signal
 import socket
 import statistics
@@ -27,6 +26,7 @@ from cflib.crazyflie.swarm import CachedCfFactory, Swarm
 from cabletrans_cli.log import read_log
 from cabletrans_cli.sitl import crtp
 from cabletrans_cli.sitl.mocap import MocapClient
+from cabletrans_cli.sitl.server import free_base_port
 from cabletrans_cli.sitl.vars import load_table
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -36,25 +36,6 @@ cflib.crtp.init_drivers()
 
 
 # -- helpers ------------------------------------------------------------------------------
-
-
-def free_base_port(robots: int) -> int:
-    """A base port with itself, the robots' ports and the mocap port (base - 1) free."""
-    for _ in range(100):
-        base = random.randrange(20000, 60000)
-        sockets = []
-        try:
-            for port in range(base - 1, base + robots):
-                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
-                sockets.append(s)
-                s.bind(("127.0.0.1", port))
-            return base
-        except OSError:
-            continue
-        finally:
-            for s in sockets:
-                s.close()
-    raise RuntimeError("no free UDP ports")
 
 
 class Sitl:

@@ -17,7 +17,7 @@ from enum import Enum
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.control.allocation import Allocation
-from cabletrans_cli.control.lee import AttitudeGains, Command, PositionGains, finish
+from cabletrans_cli.control.lee import AttitudeGains, Command, PositionGains, PositionLoop, finish
 from cabletrans_cli.control.trajectory import Reference
 from cabletrans_cli.dynamics import PayloadState, RobotState
 from cabletrans_cli.model import RobotModel
@@ -58,25 +58,16 @@ class PayloadController:
         self.length = cable_length
         self.payload_mass = payload_mass
         self.allocator = allocator
-        self.payload_gains = payload_gains
+        self.loop = PositionLoop(payload_gains, gravity, dt)
         self.cable_gains = cable_gains
         self.attitude_gains = attitude_gains
         self.acceleration = PayloadAcceleration(acceleration)
         self.gravity = gravity
         self.dt = dt
-        self.integral: Vec = v.ZERO
         self._last_payload_velocity: Vec | None = None
 
     def payload_force(self, payload: PayloadState, reference: Reference) -> Vec:
-        e_p = v.sub(reference.position, payload.position)
-        e_v = v.sub(reference.velocity, payload.velocity)
-        self.integral = v.add(self.integral, v.scale(self.dt, e_p))
-        g = self.payload_gains
-        acc = v.add(
-            v.add(reference.acceleration, (0.0, 0.0, self.gravity)),
-            v.add(v.add(v.mul(g.kp, e_p), v.mul(g.kd, e_v)), v.mul(g.ki, self.integral)),
-        )
-        return v.scale(self.payload_mass, acc)
+        return v.scale(self.payload_mass, self.loop.acceleration(payload.position, payload.velocity, reference))
 
     def _acceleration_minus_gravity(self, payload: PayloadState, reference: Reference) -> Vec:
         """a0 - g as this robot believes it (the payload's acceleration is not measured)."""

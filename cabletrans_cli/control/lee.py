@@ -72,6 +72,29 @@ def finish(
     return Command(thrust, torque, model.motor_forces(thrust, torque), v.matrix_to_quat(Rd), mu)
 
 
+class PositionLoop:
+    """a_r - g + Kp e_p + Kd e_v + Ki int e_p: the acceleration a tracked body needs.
+
+    The single-robot controller tracks the robot with it, the payload cascade the payload.
+    """
+
+    def __init__(self, gains: PositionGains, gravity: float, dt: float):
+        self.gains = gains
+        self.up: Vec = (0.0, 0.0, gravity)
+        self.dt = dt
+        self.integral: Vec = v.ZERO
+
+    def acceleration(self, position: Vec, velocity: Vec, reference: Reference) -> Vec:
+        e_p = v.sub(reference.position, position)
+        e_v = v.sub(reference.velocity, velocity)
+        self.integral = v.add(self.integral, v.scale(self.dt, e_p))
+        g = self.gains
+        return v.add(
+            v.add(reference.acceleration, self.up),
+            v.add(v.add(v.mul(g.kp, e_p), v.mul(g.kd, e_v)), v.mul(g.ki, self.integral)),
+        )
+
+
 class LeeController:
     """Single-robot position controller: u = m (a_r - g + Kp e_p + Kd e_v + Ki int e_p)."""
 
@@ -79,19 +102,9 @@ class LeeController:
         self, model: RobotModel, position: PositionGains, attitude: AttitudeGains, gravity: float, dt: float
     ):
         self.model = model
-        self.gains = position
+        self.loop = PositionLoop(position, gravity, dt)
         self.attitude = attitude
-        self.gravity = gravity
-        self.dt = dt
-        self.integral: Vec = v.ZERO
 
     def update(self, robot: RobotState, reference: Reference) -> Command:
-        e_p = v.sub(reference.position, robot.position)
-        e_v = v.sub(reference.velocity, robot.velocity)
-        self.integral = v.add(self.integral, v.scale(self.dt, e_p))
-        g = self.gains
-        acc = v.add(
-            v.add(reference.acceleration, (0.0, 0.0, self.gravity)),
-            v.add(v.add(v.mul(g.kp, e_p), v.mul(g.kd, e_v)), v.mul(g.ki, self.integral)),
-        )
+        acc = self.loop.acceleration(robot.position, robot.velocity, reference)
         return finish(v.scale(self.model.mass, acc), reference.yaw, robot, self.model, self.attitude)

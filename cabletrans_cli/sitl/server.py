@@ -580,3 +580,23 @@ class _TickStats:
             "std": 1e3 * math.sqrt(self.m2 / self.intervals),
             "max_deviation": 1e3 * self.deviation,
         }
+
+
+def free_base_port(robots: int) -> int:
+    """A random base port whose robot ports and mocap port (base - 1) are free on 127.0.0.1
+    (for tests and benchmarks that run several SITLs side by side)."""
+    for _ in range(100):
+        base = random.randrange(20000, 60000)
+        sockets = []
+        try:
+            for port in range(base - 1, base + robots):
+                s = socket.socket(socket.AF_INET, socket.SOCK_DGRAM)
+                sockets.append(s)
+                s.bind(("127.0.0.1", port))
+            return base
+        except OSError:
+            continue
+        finally:
+            for s in sockets:
+                s.close()
+    raise RuntimeError("no free UDP ports")
