@@ -174,7 +174,7 @@ def test_round_trip(tmp_path):
 
 
 def test_chunk_reader_agrees_with_mcaps_reader(tmp_path, monkeypatch):
-    import cabletrans_cli.log as log_module
+    import cabletrans_cli.log.reader as log_module
 
     path = tmp_path / "run.mcap"
     with _writer(path, chunk_bytes=8 * 1024) as w:  # many chunks

@@ -1,0 +1,159 @@
+"""Spec section `reference`: hover, waypoints, figure-8 and CSV trajectories."""
+
+from __future__ import annotations
+
+import csv
+import math
+import os
+from pathlib import Path
+from typing import Annotated, Literal, Union
+
+from pydantic import BeforeValidator, Field, ValidationInfo, field_validator
+
+from cabletrans_cli.errors import InputError
+from cabletrans_cli.spec.fields import (
+    _Model,
+    _pair,
+    _Problem,
+    _show,
+    _text,
+    _ZERO,
+    NonNegative,
+    Num,
+    Positive,
+    Vec3,
+)
+from cabletrans_cli.spec.messages import _one_line
+
+CSV_COLUMNS = ("t", "x", "y", "z", "vx", "vy", "vz", "ax", "ay", "az")
+
+
+# ---------------------------------------------------------------------------------------------
+# references
+
+
+class HoverReference(_Model):
+    type: Literal["hover"]
+    position: Vec3 = _ZERO  # m
+    yaw: Num = 0.0  # rad
+
+
+class Waypoint(_Model):
+    time: NonNegative  # s
+    position: Vec3  # m
+
+
+class WaypointsReference(_Model):
+    type: Literal["waypoints"]
+    waypoints: tuple[Waypoint, ...]
+    yaw: Num = 0.0  # rad
+
+    @field_validator("waypoints")
+    @classmethod
+    def _times(cls, points: tuple[Waypoint, ...]) -> tuple[Waypoint, ...]:
+        if len(points) < 2:
+            raise _Problem(f"at least 2 waypoints are required (got {len(points)})")
+        if points[0].time != 0.0:
+            got = _show(points[0].time)
+            raise _Problem(f"the first waypoint must be at time 0 (got {got})", "[0].time")
+        for k in range(1, len(points)):
+            if not points[k].time > points[k - 1].time:
+                raise _Problem(
+                    f"must be greater than the previous waypoint's time "
+                    f"{_show(points[k - 1].time)} (got {_show(points[k].time)})",
+                    f"[{k}].time",
+                )
+        return points
+
+
+class Figure8Reference(_Model):
+    type: Literal["figure8"]
+    center: Vec3 = _ZERO  # m
+    # m, half-widths along x and y
+    amplitude: Annotated[tuple[NonNegative, NonNegative], BeforeValidator(_pair)] = (1.0, 0.5)
+    period: Positive = 8.0  # s
+    ramp: NonNegative = 2.0  # s, smooth start
+    yaw: Num = 0.0  # rad
+
+
+def _read_csv(path: Path) -> list[tuple[float, ...]]:
+    """Rows of CSV_COLUMNS (in that order); raises _Problem naming the defect."""
+    try:
+        with open(path, newline="", encoding="utf-8-sig") as handle:
+            lines = list(csv.reader(handle))
+    except (OSError, ValueError) as exc:  # ValueError: undecodable text, NUL in the path
+        reason = getattr(exc, "strerror", None) or "not a readable text file"
+        raise _Problem(f"cannot read {str(path)!r}: {reason}") from None
+    except csv.Error as exc:
+        raise _Problem(f"{path.name}: malformed CSV ({exc})") from None
+    numbered = [(i + 1, row) for i, row in enumerate(lines) if any(cell.strip() for cell in row)]
+    if not numbered:
+        raise _Problem(f"{path.name} is empty")
+    _, header = numbered[0]
+    names = [cell.strip() for cell in header]
+    missing = [c for c in CSV_COLUMNS if c not in names]
+    if missing:
+        raise _Problem(f"{path.name}: header lacks column(s) {', '.join(missing)}")
+    index = [names.index(c) for c in CSV_COLUMNS]
+    rows: list[tuple[float, ...]] = []
+    for line, row in numbered[1:]:
+        if len(row) != len(names):
+            raise _Problem(f"{path.name} line {line}: expected {len(names)} values (got {len(row)})")
+        values = []
+        for column, i in zip(CSV_COLUMNS, index):
+            try:
+                v = float(row[i])
+            except ValueError:
+                raise _Problem(
+                    f"{path.name} line {line}: {column} is not a number (got {_show(row[i].strip())})"
+                ) from None
+            if not math.isfinite(v):
+                raise _Problem(f"{path.name} line {line}: {column} is not finite")
+            values.append(v)
+        if rows and not values[0] > rows[-1][0]:
+            raise _Problem(
+                f"{path.name} line {line}: t must be strictly increasing "
+                f"({_show(values[0])} after {_show(rows[-1][0])})"
+            )
+        rows.append(tuple(values))
+    if len(rows) < 2:
+        raise _Problem(f"{path.name}: at least 2 data rows are required (got {len(rows)})")
+    return rows
+
+
+def load_csv_trajectory(path: str | os.PathLike):
+    """The CSV trajectory as a float array of shape (N, 10), columns CSV_COLUMNS."""
+    import numpy as np
+
+    try:
+        return np.array(_read_csv(Path(path)), dtype=float)
+    except _Problem as exc:
+        raise InputError(_one_line(exc.message)) from None
+
+
+class CsvReference(_Model):
+    type: Literal["csv"]
+    # absolute after validation; relative paths are taken from the spec file's folder
+    file: Annotated[Path, BeforeValidator(_text)]
+    yaw: Num = 0.0  # rad
+
+    @field_validator("file")
+    @classmethod
+    def _readable(cls, value: Path, info: ValidationInfo) -> Path:
+        base = (info.context or {}).get("base_dir") or Path.cwd()
+        try:
+            resolved = Path(os.path.abspath(Path(base) / value))
+        except ValueError:  # e.g. an embedded NUL
+            raise _Problem(f"cannot read {str(value)!r}: not a valid path") from None
+        _read_csv(resolved)
+        return resolved
+
+    def table(self):
+        """The trajectory rows as an (N, 10) array, columns CSV_COLUMNS."""
+        return load_csv_trajectory(self.file)
+
+
+Reference = Annotated[
+    Union[HoverReference, WaypointsReference, Figure8Reference, CsvReference],
+    Field(discriminator="type"),
+]

@@ -1,0 +1,114 @@
+"""Spec sections of the world: ground, payload, robots and their cables."""
+
+from __future__ import annotations
+
+import math
+from typing import Annotated, Any, Optional
+
+from pydantic import BeforeValidator, Field, ValidationError, field_validator, model_validator
+
+from cabletrans_cli.spec.fields import (
+    _Model,
+    _number,
+    _Problem,
+    _robot_name,
+    _ZERO,
+    Num,
+    Positive,
+    PositiveVec3,
+    Text,
+    Vec,
+    Vec3,
+)
+from cabletrans_cli.spec.messages import _describe, _join
+
+# ---------------------------------------------------------------------------------------------
+# world, payload, robots
+
+
+class Ground(_Model):
+    height: Num = 0.0  # m, world z of the horizontal ground plane
+
+
+class Payload(_Model):
+    mass: Positive  # kg
+    position: Vec3 = _ZERO  # m
+    velocity: Vec3 = _ZERO  # m/s
+
+
+class CableAngles(_Model):
+    """Robot placement seen from the payload; only an input form, stored as a direction."""
+
+    from_vertical: Annotated[float, BeforeValidator(_number), Field(ge=0, lt=90)]  # deg
+    azimuth: Num = 0.0  # deg, from +x toward +y
+
+
+def _direction_from_angles(angles: CableAngles) -> Vec:
+    fv = math.radians(angles.from_vertical)
+    az = math.radians(angles.azimuth)
+    up = (math.sin(fv) * math.cos(az), math.sin(fv) * math.sin(az), math.cos(fv))
+    # snap rounding noise (cos 90 deg) so dumps read 0.0 instead of -3.5e-17
+    return tuple(0.0 if abs(c) < 1e-15 else -c for c in up)  # type: ignore[return-value]
+
+
+class Cable(_Model):
+    length: Positive  # m
+    # unit vector from the robot to the payload (q_i), resolved from `angles` if given that way
+    direction: Vec3 = (0.0, 0.0, -1.0)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _angles_to_direction(cls, data: Any) -> Any:
+        if not isinstance(data, dict) or "angles" not in data:
+            return data
+        if "direction" in data:
+            raise _Problem("give either direction or angles, not both")
+        try:
+            angles = CableAngles.model_validate(data["angles"])
+        except ValidationError as exc:
+            path, message = _describe(exc.errors()[0])
+            raise _Problem(message, _join("angles", path)) from None
+        rest = {k: v for k, v in data.items() if k != "angles"}
+        rest["direction"] = _direction_from_angles(angles)
+        return rest
+
+    @field_validator("direction")
+    @classmethod
+    def _unit(cls, value: Vec) -> Vec:
+        norm = math.sqrt(sum(c * c for c in value))
+        if not abs(norm - 1.0) <= 1e-3:
+            raise _Problem(f"must be a unit vector (norm {norm:.4g})")
+        # leave already-unit vectors bit-identical so dump -> load round-trips exactly
+        if abs(norm - 1.0) > 1e-12:
+            value = tuple(c / norm for c in value)  # type: ignore[assignment]
+        return value
+
+
+class HalfSpace(_Model):
+    """n . mu + offset <= 0 on the robot's cable force mu (N), seed Eq. 9."""
+
+    normal: Vec3
+    offset: Num = 0.0  # N (scaled with the normal)
+
+    @field_validator("normal")
+    @classmethod
+    def _nonzero(cls, value: Vec) -> Vec:
+        if not math.sqrt(sum(c * c for c in value)) > 0.0:
+            raise _Problem("must not be the zero vector")
+        return value
+
+
+class Robot(_Model):
+    name: Annotated[str, BeforeValidator(_robot_name)]
+    uri: Optional[Text] = None  # e.g. radio://0/80/2M/E7E7E7E701
+    mass: Positive = 0.034  # kg, Crazyflie 2.1
+    inertia: PositiveVec3 = (16.571710e-6, 16.655602e-6, 29.261652e-6)  # kg m^2, diagonal
+    arm_length: Positive = 0.046  # m, motor distance from the centre (x configuration)
+    torque_thrust_ratio: Positive = 0.006  # m
+    max_motor_force: Positive = 0.12  # N, per motor
+    # m; only without a payload (None with one), filled with [0, 0, 0] by Experiment
+    position: Optional[Vec3] = None
+    cable: Optional[Cable] = None  # required with a payload, forbidden without
+    # half-spaces on this robot's cable force, used by `allocation: qp` (with either setting
+    # of controller.qp.hyperplanes)
+    hyperplanes: tuple[HalfSpace, ...] = ()
