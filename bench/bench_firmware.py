@@ -14,7 +14,10 @@ Run from the repository root (needs gcc and valgrind):
    temporary folder, never into the repository.
 2. One robot's full controller tick (ct_payload_update, QP with automatic pairwise
    half-spaces) for n = 2..10 robots in a C driver (bench/firmware/tick_driver.c), next to the
-   same controller through its Python bindings and the Python controller (OSQP).
+   same controller through its Python bindings and the Python controller (OSQP); and the same
+   ticks' QP alone (bench/firmware/team_qp_driver.c), solved by ct_qp_solve and by the code
+   OSQP generates with matrix updates (the half-spaces' normals change every tick), for
+   information only.
 
 Times are medians and p99 of per-call clock_gettime (C) or perf_counter_ns (Python) spans,
 the C drivers' from the least disturbed of --repeat runs. Instructions per call come from
@@ -383,6 +386,82 @@ def bench_teams(args, build: Path) -> list[dict]:
     return teams
 
 
+def generate_team_osqp(problem: dict, folder: Path) -> Path:
+    """OSQP's embedded C code for a team's tick QP (problem: team_qp_driver's dump of the first
+    tick), with matrix updates so that A's values can change every tick. A is laid out column
+    by column as team_qp_driver.c fills it: row a of sum mu = F, then the robot's rows in order."""
+    import osqp
+    import scipy.sparse as sparse
+
+    n, rows = problem["team_size"], problem["rows"]
+    data, indices, indptr = [], [], [0]
+    for i in range(n):
+        for a in range(3):
+            data.append(1.0)
+            indices.append(a)
+            for r in range(rows):
+                if problem["robot"][r] == i:
+                    data.append(problem["normal"][r][a])
+                    indices.append(3 + r)
+            indptr.append(len(data))
+    # built from its parts, so entries that happen to be 0 at the first tick stay in the pattern
+    A = sparse.csc_matrix((data, indices, indptr), shape=(3 + rows, 3 * n))
+    force = np.array(problem["force"], dtype=float)
+    lower = np.concatenate((force, np.full(rows, -np.inf)))
+    upper = np.concatenate((force, problem["bound"]))
+    solver = osqp.OSQP()
+    # P = I: the first tick has no previous solution to smooth towards; the driver updates P
+    # and q if later ticks' smoothing is not 0 (1/2 |mu|^2 + s |mu - prev|^2)
+    solver.setup(sparse.identity(3 * n, format="csc"), np.zeros(3 * n), A, lower, upper, **OSQP_SETTINGS)
+    solver.codegen(
+        str(folder), parameters="matrices", extension_name=None, use_float=True, prefix="team_", compile=False
+    )
+    return folder
+
+
+def bench_team_qp(args, build: Path, teams: list) -> list[dict]:
+    """The tick QP alone on every team's recorded ticks: ct_qp_solve against OSQP's generated
+    code with matrix updates, both warm started from the last tick. Informative: not checked."""
+    sources = sorted((FIRMWARE / "src").glob("*.c"))
+    ours = gcc(
+        [*sources, DRIVERS / "team_qp_driver.c"],
+        build / "team_qp_driver",
+        [FIRMWARE / "include", DRIVERS],
+        ["-std=c99"],
+    )
+    cases = []  # (team, label, exe)
+    for team in teams:
+        n = team["robots"]
+        files = team_files(build, n)
+        problem = json.loads(run([ours, *files, 0, 1, "dump"]).strip().splitlines()[-1])
+        gen = generate_team_osqp(problem, build / f"osqp_team_{n}")
+        exe = gcc(
+            [*sorted((gen / "src").glob("*.c")), gen / "team_workspace.c", *sources, DRIVERS / "team_qp_driver.c"],
+            build / f"team_qp_osqp_{n}",
+            [gen / "inc" / "public", gen / "inc" / "private", gen, FIRMWARE / "include", DRIVERS],
+            ["-DTEAM_QP_OSQP"],
+        )
+        team["qp_problem_rows"] = problem["rows"]
+        team["qp_smoothing_max"] = problem["smoothing_max"]
+        cases += [(team, "firmware", ours), (team, "osqp", exe)]
+    runs: list[list[dict]] = [[] for _ in cases]
+    for _ in range(args.repeat):
+        for k, (team, _, exe) in enumerate(cases):
+            runs[k].append(driver([exe, *team_files(build, team["robots"]), args.tick_warmup, args.ticks, "time"]))
+    n1, n2 = args.callgrind_ticks
+    out = {}
+    for (team, label, exe), repeats in zip(cases, runs):
+        row = best(repeats)
+        table = args.tick_warmup + n2  # the same recorded ticks in both callgrind runs
+
+        def cmd(count, exe=exe, files=team_files(build, team["robots"]), table=table):
+            return [exe, *files, args.tick_warmup, count, "count", table]
+
+        row["instructions"] = instructions_per_call(cmd, n1, n2, build)
+        out.setdefault(team["robots"], {"robots": team["robots"], "halfspaces": team["halfspaces"]})[label] = row
+    return list(out.values())
+
+
 # ---------------------------------------------------------------------------------------------
 # report
 
@@ -439,7 +518,27 @@ def team_table(rows: list) -> str:
     return markdown_table(head, lines)
 
 
-def print_report(args, seed: dict, teams: list) -> None:
+def team_qp_table(rows: list) -> str:
+    head = (
+        "| robots | half-spaces | OSQP median (us) | OSQP p99 (us) | OSQP instructions / solve "
+        "| OSQP iterations median | OSQP iterations max | OSQP max violation (N) | OSQP not solved "
+        "| ct_qp_solve median (us) | ct_qp_solve p99 (us) | ct_qp_solve instructions / solve "
+        "| OSQP / ct_qp_solve (median) | OSQP / ct_qp_solve (instructions) |"
+    )
+    lines = []
+    for r in rows:
+        o, f = r["osqp"], r["firmware"]
+        lines.append(
+            f"| {r['robots']} | {r['halfspaces']} | {o['median_ns'] / 1e3:.2f} | {o['p99_ns'] / 1e3:.2f} "
+            f"| {o['instructions']:,.0f} | {o['iterations_median']:g} | {o['iterations_max']} "
+            f"| {max(o['max_violation'], o['max_equality_residual']):.1e} | {o['not_solved']} "
+            f"| {f['median_ns'] / 1e3:.2f} | {f['p99_ns'] / 1e3:.2f} | {f['instructions']:,.0f} "
+            f"| {o['median_ns'] / f['median_ns']:.0f}x | {o['instructions'] / f['instructions']:.0f}x |"
+        )
+    return markdown_table(head, lines)
+
+
+def print_report(args, seed: dict, teams: list, team_qp: list) -> None:
     settings = ", ".join(f"{k} {v}" for k, v in OSQP_SETTINGS.items() if k != "verbose")
     timer = max(r["timer_ns"] for r in seed["rows"])
     print(
@@ -474,6 +573,16 @@ def print_report(args, seed: dict, teams: list) -> None:
     python_failed = sum(t["python_not_solved"] for t in teams)
     if python_failed:
         print(f"Python controller: {python_failed} ticks not solved (its fallback was used)")
+    print()
+    print(
+        f"The same ticks' QP alone (informative, not checked): OSQP's generated code with matrix "
+        f"updates (codegen parameters=\"matrices\", use_float; A's values and the bounds updated "
+        f"every tick, seed settings) against the firmware's ct_qp_solve, both warm started from the "
+        f"last tick, {args.ticks} timed solves after {args.tick_warmup} (best of {args.repeat} runs); "
+        f"a solve includes posing the tick's data; max violation as above:"
+    )
+    print()
+    print(team_qp_table(team_qp))
 
 
 def check(seed: dict, teams: list) -> list[str]:
@@ -533,8 +642,9 @@ def main(argv: list[str] | None = None) -> int:
         build = Path(tmp)
         seed = bench_seed_qp(args, build)
         teams = bench_teams(args, build)
+        team_qp = bench_team_qp(args, build, teams)
 
-    print_report(args, seed, teams)
+    print_report(args, seed, teams, team_qp)
     failures = check(seed, teams)
     print()
     for f in failures:
@@ -549,7 +659,9 @@ def main(argv: list[str] | None = None) -> int:
         )
 
     if args.json is not None:
-        report = {"date": date, "command": command, "machine": info, "seed_qp": seed, "teams": teams}
+        report = {
+            "date": date, "command": command, "machine": info, "seed_qp": seed, "teams": teams, "team_qp": team_qp,
+        }
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     return 1 if failures else 0
 

@@ -76,6 +76,32 @@ static inline void seed_forces(float *forces, int count, const double base[3], d
     }
 }
 
+/* Reads the whole file at path: its size must be a whole number of records; who names the
+   driver in error messages. */
+static inline void *read_records(const char *who, const char *path, size_t record, size_t *count) {
+  FILE *f = fopen(path, "rb");
+  if (!f) {
+    fprintf(stderr, "%s: cannot open %s\n", who, path);
+    exit(2);
+  }
+  fseek(f, 0, SEEK_END);
+  long size = ftell(f);
+  fseek(f, 0, SEEK_SET);
+  if (size <= 0 || (size_t)size % record != 0) {
+    fprintf(stderr, "%s: %s holds %ld bytes, not a multiple of %zu (built from another header?)\n", who, path,
+            size, record);
+    exit(2);
+  }
+  void *data = malloc((size_t)size);
+  if (!data || fread(data, 1, (size_t)size, f) != (size_t)size) {
+    fprintf(stderr, "%s: cannot read %s\n", who, path);
+    exit(2);
+  }
+  fclose(f);
+  *count = (size_t)size / record;
+  return data;
+}
+
 typedef struct {
   int warm;    /* reuse the last solution (active set or ADMM iterate) */
   int warmup;  /* untimed solves first */

@@ -19,31 +19,6 @@ static ct_params params;
 static ct_state state; /* holds the QP workspace: large, so static */
 static ct_output out;
 
-/* Reads the whole file: its size must be a whole number of records. */
-static void *read_records(const char *path, size_t record, size_t *count) {
-  FILE *f = fopen(path, "rb");
-  if (!f) {
-    fprintf(stderr, "tick_driver: cannot open %s\n", path);
-    exit(2);
-  }
-  fseek(f, 0, SEEK_END);
-  long size = ftell(f);
-  fseek(f, 0, SEEK_SET);
-  if (size <= 0 || (size_t)size % record != 0) {
-    fprintf(stderr, "tick_driver: %s holds %ld bytes, not a multiple of %zu (built from another header?)\n", path,
-            size, record);
-    exit(2);
-  }
-  void *data = malloc((size_t)size);
-  if (!data || fread(data, 1, (size_t)size, f) != (size_t)size) {
-    fprintf(stderr, "tick_driver: cannot read %s\n", path);
-    exit(2);
-  }
-  fclose(f);
-  *count = (size_t)size / record;
-  return data;
-}
-
 /* Largest violation of this tick's QP rows and of sum mu = F by the team's allocation, in double. */
 static void check_tick(bench_stats *s, const ct_qp *qp, const ct_vec3 *mu) {
   for (int r = 0; r < qp->rows; r++) {
@@ -67,13 +42,13 @@ int main(int argc, char **argv) {
     return 2;
   }
   size_t count;
-  ct_params *p = read_records(argv[1], sizeof(ct_params), &count);
+  ct_params *p = read_records("tick_driver", argv[1], sizeof(ct_params), &count);
   if (count != 1) {
     fprintf(stderr, "tick_driver: %s must hold exactly one ct_params\n", argv[1]);
     return 2;
   }
   params = *p;
-  const ct_input *inputs = read_records(argv[2], sizeof(ct_input), &count);
+  const ct_input *inputs = read_records("tick_driver", argv[2], sizeof(ct_input), &count);
   const int warmup = atoi(argv[3]), ticks = atoi(argv[4]), timing = strcmp(argv[5], "time") == 0;
   if (warmup < 0 || ticks < 1 || (size_t)warmup + (size_t)ticks > count) {
     fprintf(stderr, "tick_driver: need 0 <= WARMUP, 1 <= TICKS, WARMUP + TICKS <= %zu recorded ticks\n", count);
