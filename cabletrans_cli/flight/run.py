@@ -17,6 +17,10 @@ payload controller are switched back, every reachable robot gets a high-level la
 motors off; a robot whose link is gone gets an emergency stop sent on its link (which may not
 arrive: its own commander watchdog then levels it after 0.5 s and stops its motors after 2 s).
 A second Ctrl-C during that landing stops all motors at once.
+
+This module holds the phase sequence; the parts are one module each: connect.py (links),
+preflight.py (the checks), supervisor.py (mocap forwarding, setpoint streams, the watch),
+safety.py (landing and aborts), common.py (outcome, exceptions, per-robot state).
 """
 
 from __future__ import annotations
@@ -25,8 +29,6 @@ import math
 import signal
 import threading
 import time
-from dataclasses import dataclass, field
-from enum import Enum
 from pathlib import Path
 from typing import Callable
 
@@ -34,88 +36,24 @@ from cabletrans_cli import vec3 as v
 from cabletrans_cli.control.trajectory import Reference, make_trajectory
 from cabletrans_cli.errors import InputError
 from cabletrans_cli.flight import layout
-from cabletrans_cli.flight.mocap import (
-    LOCALIZATION_PORT,
-    POSITION_PACKED_CHANNEL,
-    Tracker,
-    make_source,
-    pack_positions,
-)
-from cabletrans_cli.flight.telemetry import Telemetry, needed_variables
+from cabletrans_cli.flight.common import Abort, ConnectFailed, FlightResult, PreflightFailed, Robot, Status
+from cabletrans_cli.flight.connect import Links, _close_quietly, _within
+from cabletrans_cli.flight.mocap import Tracker
+from cabletrans_cli.flight.preflight import Preflight
+from cabletrans_cli.flight.safety import SETTLE_BEFORE_LAND, STOP_SETTLE, Safety
+from cabletrans_cli.flight.supervisor import MOCAP_SCHEMA, MOCAP_TOPIC, SUPERVISOR_TICK, Supervisor
+from cabletrans_cli.flight.telemetry import Telemetry
 from cabletrans_cli.log import LogWriter
 
-SUPERVISOR_TICK = 0.004  # s between the supervisor's looks at the clock
+# the names other modules import from here (the parts of the flight live in their own modules)
+__all__ = [
+    "MOCAP_SCHEMA", "MOCAP_TOPIC", "SETTLE_BEFORE_LAND", "STOP_SETTLE", "SUPERVISOR_TICK", "SWITCH_TIMEOUT",
+    "Abort", "ConnectFailed", "Flight", "FlightResult", "PayloadReference", "PreflightFailed", "Robot",
+    "Status", "min_jerk",
+]
+
 SWITCH_TIMEOUT = 1.0  # s for a robot to confirm a controller switch
-SETTLE_BEFORE_LAND = 0.3  # s of hold setpoints for the single-robot controller before the land
-STOP_SETTLE = 0.3  # s after motors off before the links close
-MOCAP_TOPIC = "/mocap/frames"
-MOCAP_SCHEMA = {
-    "title": "cabletrans.MocapFrame",
-    "description": "One motion-capture frame as received (flight mode).",
-    "type": "object",
-    "properties": {
-        "seq": {"type": "integer", "description": "Frame counter of the source."},
-        "bodies": {"type": "object", "description": "Rigid-body name -> position [x, y, z], m."},
-        "complete": {"type": "boolean", "description": "Every body the flight needs is in the frame."},
-    },
-}
 _ZERO = (0.0, 0.0, 0.0)
-
-
-class Status(str, Enum):
-    completed = "completed: the team flew the reference and landed"
-    dry_run = "dry run passed: connect, preflight and mocap checks; no takeoff, setpoint or arming command was sent"
-    aborted = "aborted: the team was landed"
-    interrupted = "interrupted (Ctrl-C): the team was landed"
-    preflight_failed = "preflight failed: nothing was armed"
-    connect_failed = "connection failed: nothing was armed"
-    failed = "failed (internal error): the team was landed"
-
-    @property
-    def exit_code(self) -> int:
-        return {Status.completed: 0, Status.dry_run: 0, Status.interrupted: 130}.get(self, 1)
-
-
-class Abort(Exception):
-    """A safety condition: the flight lands the team."""
-
-
-class PreflightFailed(Exception):
-    pass
-
-
-class ConnectFailed(Exception):
-    pass
-
-
-@dataclass
-class FlightResult:
-    status: Status
-    message: str
-    log_path: Path
-    outcomes: dict  # robot -> what became of it
-
-
-@dataclass
-class Robot:
-    index: int
-    name: str
-    uri: str
-    ident: int
-    body: str
-    scf: object = None
-    mode: str = "idle"  # idle | stream | hl | lost | down
-    target: Callable[[float], Reference] | None = None
-    controller: int | None = None  # last confirmed stabilizer.controller
-    last_rx: float = math.inf  # monotonic time of the last packet from it
-    lost: str | None = None  # why its link is considered gone
-    connected: bool = False
-    outcome: str = "not flown"
-    sent: dict = field(default_factory=lambda: {"setpoints": 0, "position_packets": 0})
-
-    @property
-    def cf(self):
-        return self.scf.cf
 
 
 def min_jerk(start, goal, t_start: float, duration: float, yaw: float = 0.0) -> Callable[[float], Reference]:
@@ -154,11 +92,7 @@ class PayloadReference:
         return Reference(self.end.position, _ZERO, _ZERO, self.end.yaw)
 
 
-def _quat_of_yaw(yaw: float) -> list[float]:
-    return [0.0, 0.0, math.sin(yaw / 2.0), math.cos(yaw / 2.0)]
-
-
-class Flight:
+class Flight(Links, Preflight, Supervisor, Safety):
     def __init__(self, exp, log_path: Path, dry_run: bool = False, say: Callable[[str], None] = print,
                  cache_dir: Path | None = None):
         if exp.payload is None:
@@ -233,12 +167,6 @@ class Flight:
         self.phases.append({"phase": name, "time": t, **detail})
         self.event("phase", phase=name, **detail)
         self.say(f"phase    {name}" + (f" ({detail['detail']})" if "detail" in detail else ""))
-
-    def check(self, name: str, ok: bool, detail: str) -> None:
-        self.say(f"{'PASS' if ok else 'FAIL'}     {name}: {detail}")
-        self.event("preflight", check=name, ok=ok, detail=detail)
-        if not ok:
-            raise PreflightFailed(f"{name}: {detail}")
 
     def raise_fault(self, reason: str) -> None:
         """From any thread: the first reason wins and makes the main thread land the team."""
@@ -318,295 +246,6 @@ class Flight:
             reason = f"{type(exc).__name__}: {exc}"
             self._abort(f"internal error ({reason})")
             return Status.failed, reason
-
-    # -- connect ----------------------------------------------------------------------------
-
-    def _connect(self) -> None:
-        import cflib.crtp
-        from cflib.crazyflie.swarm import CachedCfFactory, Swarm
-
-        cflib.crtp.init_drivers()
-        cache = str(self.cache_dir) if self.cache_dir is not None else None
-        factory = CachedCfFactory(rw_cache=cache) if cache else CachedCfFactory()
-        self._swarm = Swarm([r.uri for r in self.robots], factory=factory)
-        scfs = []
-        self._swarm.sequential(scfs.append)  # spec order, as the URIs were given
-        errors: dict[str, str] = {}
-
-        def open_one(robot: Robot) -> None:
-            start = time.monotonic()
-            outcome = _within(self.cfg.timeouts.connect, robot.scf.open_link)
-            if outcome is None:
-                outcome = _within(max(0.5, self.cfg.timeouts.connect - (time.monotonic() - start)), robot.scf.wait_for_params)
-            if outcome is not None:
-                errors[robot.name] = outcome
-                return
-            robot.connected = True
-            robot.last_rx = time.monotonic()
-            self.say(f"connect  {robot.name:<10} {robot.uri} ok ({time.monotonic() - start:.1f} s)")
-
-        threads = []
-        for robot, scf in zip(self.robots, scfs):
-            robot.scf = scf
-            scf.cf.packet_received.add_callback(self._on_packet(robot))
-            scf.cf.connection_lost.add_callback(self._on_link_error(robot))
-            threads.append(threading.Thread(target=open_one, args=(robot,), daemon=True))
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(self.cfg.timeouts.connect * 2 + 1.0)
-        for robot in self.robots:
-            if robot.name in errors or not robot.connected:
-                why = errors.get(robot.name, "no answer")
-                self.event("connect_failed", robot=robot.name, uri=robot.uri, error=why)
-                raise ConnectFailed(f"{robot.name} ({robot.uri}): {why}")
-        self.event("connected", robots={r.name: r.uri for r in self.robots})
-
-    def _on_packet(self, robot: Robot):
-        def stamp(pk) -> None:
-            robot.last_rx = time.monotonic()
-
-        return stamp
-
-    def _on_link_error(self, robot: Robot):
-        def lost(uri, message) -> None:
-            self._lose(robot, f"link error: {' '.join(str(message).split())[:120]}")
-
-        return lost
-
-    def _lose(self, robot: Robot, why: str) -> None:
-        with self.lock:
-            if robot.lost is not None:
-                return
-            robot.lost = why
-            was = robot.mode
-            robot.mode = "lost"
-        self.event("link_lost", robot=robot.name, reason=why, mode=was)
-        self.say(f"link     {robot.name}: lost ({why})")
-        if self.armed and not self.landing:
-            self.raise_fault(f"{robot.name}: link lost ({why})")
-
-    # -- preflight --------------------------------------------------------------------------
-
-    def _preflight(self) -> None:
-        names = {r.name: layout.upload_values(self.exp, r.index, self.table) for r in self.robots}
-        for r in self.robots:
-            names[r.name]["stabilizer.controller"] = self.cfg.single_controller
-        # 1. the firmware has the payload controller's parameters and log variables
-        missing = {}
-        for r in self.robots:
-            params = [n for n in names[r.name] if r.cf.param.toc.get_element_by_complete_name(n) is None]
-            logs = [n for n in needed_variables() if r.cf.log.toc.get_element_by_complete_name(n) is None]
-            if params or logs:
-                missing[r.name] = params + logs
-        self.check(
-            "firmware",
-            not missing,
-            "; ".join(f"{k} lacks {', '.join(v[:4])}{' ...' if len(v) > 4 else ''} ({len(v)} names)" for k, v in missing.items())
-            or f"every robot exposes the payload controller's {len(next(iter(names.values())))} parameters and its log variables",
-        )
-        # telemetry first: the battery check reads it
-        self.telemetry = Telemetry(self.log, [r.name for r in self.robots], self.exp.controller.allocation, self.t0,
-                                   self.cfg.log_rate)
-        for r in self.robots:
-            self.telemetry.start(r.index, r.cf)
-        # 2. battery
-        deadline = time.monotonic() + 3.0
-        while time.monotonic() < deadline and any(t.vbat is None for t in self.telemetry.latest):
-            time.sleep(0.02)
-        volts = {r.name: self.telemetry.latest[r.index].vbat for r in self.robots}
-        low = [n for n, value in volts.items() if value is None or not value >= self.cfg.battery_min]
-        self.check(
-            "battery",
-            not low,
-            ", ".join(f"{n} {'no reading' if value is None else f'{value:.2f} V'}" for n, value in volts.items())
-            + f" (at least {self.cfg.battery_min:g} V)",
-        )
-        # 3. upload and read back
-        bad = self._upload(names)
-        total = sum(len(v) for v in names.values())
-        self.check("parameters", not bad, "; ".join(bad[:3]) + (" ..." if len(bad) > 3 else "") if bad
-                   else f"{total} values uploaded and read back ({len(self.robots)} robots)")
-        for r in self.robots:
-            r.controller = self.cfg.single_controller
-        # 4. motion capture: every body, at the stated rate, and the robots' estimates agree
-        self._start_mocap()
-        self._start_supervisor()
-        deadline = time.monotonic() + self.cfg.timeouts.mocap
-        while time.monotonic() < deadline and self.tracker.snapshot() is None:
-            if self.source.error:
-                break
-            time.sleep(0.02)
-        if self.tracker.snapshot() is None:
-            why = self.source.error or (
-                f"missing {', '.join(sorted(self.tracker.missing))}" if self.tracker.last_any else "no frames at all")
-            self.check("mocap", False, f"no complete frame within {self.cfg.timeouts.mocap:g} s ({why})")
-        first, start = self.tracker.complete, time.monotonic()
-        time.sleep(0.6)
-        rate = (self.tracker.complete - first) / (time.monotonic() - start)
-        self.check("mocap rate", rate >= 0.8 * self.cfg.mocap.rate,
-                   f"{rate:.0f} complete frames/s (positions go out at {self.cfg.mocap.rate:g} Hz)")
-        far = []
-        for r in self.robots:
-            est, seen = self.telemetry.latest[r.index].position, self.tracker.robot(r.index)
-            if est is None or seen is None or v.norm(v.sub(est, seen)) > 0.1:
-                far.append(f"{r.name} estimate {_fmt(est)} vs mocap {_fmt(seen)}")
-        self.check("estimates", not far, "; ".join(far) or "every robot's on-board position is within 0.1 m of its mocap body")
-        payload = self.tracker.payload()
-        self.say(f"         payload at {_fmt(payload)}, robots at " + ", ".join(
-            f"{r.name} {_fmt(self.tracker.robot(r.index))}" for r in self.robots))
-
-    def _upload(self, values: dict) -> list[str]:
-        """Write every value, then read each back; the list of mismatches (empty: all good)."""
-        problems: list[str] = []
-        threads = [threading.Thread(target=self._upload_one, args=(r, values[r.name], problems), daemon=True)
-                   for r in self.robots]
-        for t in threads:
-            t.start()
-        for t in threads:
-            t.join(self.cfg.timeouts.params + 1.0)
-        return problems
-
-    def _upload_one(self, robot: Robot, values: dict, problems: list) -> None:
-        seen: dict[str, str] = {}
-        arrived = threading.Condition()
-
-        def on_update(name: str, value: str) -> None:
-            with arrived:
-                if name in values:
-                    seen[name] = value
-                    arrived.notify_all()
-
-        param = robot.cf.param
-        param.all_update_callback.add_callback(on_update)
-        deadline = time.monotonic() + self.cfg.timeouts.params
-        try:
-            for phase in ("write", "read"):
-                with arrived:
-                    seen.clear()
-                for name, value in values.items():
-                    if phase == "write":
-                        param.set_value(name, int(value) if not self.table.param(name).type.is_float else float(value))
-                    else:
-                        param.request_param_update(name)
-                with arrived:
-                    while len(seen) < len(values):
-                        left = deadline - time.monotonic()
-                        if left <= 0:
-                            problems.append(f"{robot.name}: {len(values) - len(seen)} of {len(values)} parameters not "
-                                            f"answered within {self.cfg.timeouts.params:g} s")
-                            return
-                        arrived.wait(left)
-            for name, value in values.items():
-                if not layout.same_value(self.table.param(name), value, float(seen[name])):
-                    problems.append(f"{robot.name}: {name} reads back {seen[name]} instead of {value:g}")
-        finally:
-            param.all_update_callback.remove_callback(on_update)
-        self.event("upload", robot=robot.name, values=len(values), problems=[p for p in problems if p.startswith(robot.name)])
-
-    # -- mocap and the supervisor -----------------------------------------------------------
-
-    def _start_mocap(self) -> None:
-        self.source = make_source(self.exp)
-        self.source.start(self._on_frame)
-
-    def _on_frame(self, frame) -> None:
-        now = frame.stamp
-        age = self.tracker.age(now)
-        if self.armed and math.isfinite(age):
-            self.max_mocap_gap = max(self.max_mocap_gap, age)
-        complete = self.tracker.add(frame)
-        self.log.message(MOCAP_TOPIC, self.t_ns(now), {"seq": frame.seq, "bodies": frame.bodies, "complete": complete})
-        # forwarded from this thread, as it arrives; a faster system is thinned to about `rate`
-        period = 1.0 / self.cfg.mocap.rate
-        if complete and self._supervisor is not None and now >= self._next_forward - 0.3 * period:
-            self._next_forward = max(self._next_forward + period, now + 0.7 * period)
-            try:
-                self._forward(frame)
-            except Exception as exc:  # noqa: BLE001 - e.g. a body beyond what a packed position holds
-                self.raise_fault(f"mocap positions could not be sent ({exc})")
-
-    def _start_supervisor(self) -> None:
-        self._supervisor = threading.Thread(target=self._supervise, name="flight-supervisor", daemon=True)
-        self._supervisor.start()
-
-    def _supervise(self) -> None:
-        setpoint_period = 1.0 / self.cfg.setpoint_rate
-        log_period = 1.0 / self.cfg.log_rate
-        next_setpoint = next_sample = time.monotonic()
-        errors = 0
-        while not self._stop_supervisor.is_set():
-            now = time.monotonic()
-            try:
-                if now >= next_setpoint:
-                    next_setpoint = max(next_setpoint + setpoint_period, now - setpoint_period)
-                    self._stream(now)
-                if now >= next_sample:
-                    next_sample = max(next_sample + log_period, now - log_period)
-                    self._sample(now)
-                self._watch(now)
-            except Exception as exc:  # noqa: BLE001 - the stream must go on; the fault lands the team
-                errors += 1
-                if errors == 1:
-                    self.raise_fault(f"internal error in the supervisor ({type(exc).__name__}: {exc})")
-            time.sleep(SUPERVISOR_TICK)
-
-    def _forward(self, frame) -> None:
-        """One frame to every live link: packed positions of the whole team and the payload."""
-        from cflib.crtp.crtpstack import CRTPPacket
-
-        if self._stop_supervisor.is_set():
-            return
-
-        items = [(r.ident, frame.bodies[r.body]) for r in self.robots] + [
-            (self.payload_id, frame.bodies[self.payload_body])]
-        packets = pack_positions(items)
-        for r in self.alive():
-            for data in packets:
-                pk = CRTPPacket()
-                pk.set_header(LOCALIZATION_PORT, POSITION_PACKED_CHANNEL)
-                pk.data = data
-                r.cf.send_packet(pk)
-                r.sent["position_packets"] += 1
-
-    def _stream(self, now: float) -> None:
-        with self.lock:
-            streamed = [(r, r.target) for r in self.robots if r.mode == "stream" and r.target is not None]
-        for r, target in streamed:
-            ref = target(now)
-            r.cf.commander.send_full_state_setpoint(
-                list(ref.position), list(ref.velocity), list(ref.acceleration), _quat_of_yaw(ref.yaw), 0.0, 0.0, 0.0)
-            r.sent["setpoints"] += 1
-
-    def _sample(self, now: float) -> None:
-        """The log contract's sampled topics, all at one time stamp (see telemetry.py)."""
-        t = self.t_ns(now)
-        frame = self.tracker.snapshot()
-        if frame is not None and now - frame.stamp < self.cfg.mocap.max_gap:
-            self.log.payload_state(t, frame.bodies[self.payload_body], self.tracker.payload_velocity())
-        reference = self.payload_reference
-        if reference is not None:
-            ref = reference(now)
-            self.log.payload_reference(t, ref.position, ref.velocity, ref.acceleration)
-        if self.telemetry is not None:
-            self.telemetry.sample(t, now, {r.index for r in self.robots if r.controller == self.cfg.payload_controller})
-
-    def _watch(self, now: float) -> None:
-        if not self.armed:
-            return
-        for r in self.robots:
-            if r.connected and r.lost is None and now - r.last_rx > self.cfg.timeouts.link:
-                self._lose(r, f"no packet for {now - r.last_rx:.2f} s")
-        if self.landing:
-            return
-        age = self.tracker.age(now)
-        if age > self.cfg.mocap.max_gap:
-            missing = sorted(self.tracker.missing) if self.tracker.last_any and now - self.tracker.last_any < age else []
-            self.raise_fault(f"mocap: no complete frame for {age:.2f} s" + (f" (missing {', '.join(missing)})" if missing else ""))
-        for r in self.alive():
-            volts = self.telemetry.latest[r.index].vbat
-            if volts is not None and volts < self.cfg.battery_land:
-                self.raise_fault(f"{r.name}: battery at {volts:.2f} V, below flight.battery_land {self.cfg.battery_land:g} V")
 
     # -- the flight -------------------------------------------------------------------------
 
@@ -719,83 +358,6 @@ class Flight:
         here = here or self.formation[r.index]
         return lambda now: Reference(here, _ZERO, _ZERO, 0.0)
 
-    def _switch_back(self, strict: bool) -> None:
-        on_payload = [r for r in self.alive() if r.controller != self.cfg.single_controller]
-        if on_payload:
-            self._switch(self.cfg.single_controller, self._hold_here, strict, on_payload)
-        self.payload_reference = None
-        if on_payload:
-            # the single-robot controller takes over on a stream of hold setpoints first
-            if strict:
-                self.sleep(SETTLE_BEFORE_LAND)
-            else:
-                time.sleep(SETTLE_BEFORE_LAND)
-
-    def _land(self) -> None:
-        speed = self.cfg.land.speed
-        durations = {}
-        with self.lock:
-            self.landing = True
-            for r in self.alive():
-                est = self.telemetry.latest[r.index].position or self.tracker.robot(r.index) or self.formation[r.index]
-                durations[r.name] = max(1.0, (est[2] - self.land_height) / speed)
-                r.mode = "hl"  # the supervisor stops streaming to it: the high-level commander lands it
-                r.cf.commander.send_notify_setpoint_stop()
-                r.cf.high_level_commander.land(self.land_height, durations[r.name])
-        self.event("land", height=self.land_height, durations=durations)
-        wait = max(durations.values(), default=0.0) + 0.5
-        end = time.monotonic() + wait
-        while time.monotonic() < end:
-            time.sleep(0.05)
-        for r in self.alive():
-            r.cf.high_level_commander.stop()  # motors off
-            r.cf.supervisor.send_arming_request(False)
-            with self.lock:
-                r.mode = "down"
-            r.outcome = "landed, motors off"
-        for r in self.robots:
-            if r.lost is not None:
-                self._stop_lost(r)
-        self.event("arming", armed=False)
-        time.sleep(STOP_SETTLE)
-
-    def _stop_lost(self, r: Robot) -> None:
-        try:
-            r.cf.supervisor.send_emergency_stop()  # through a dead link it may never arrive
-        except Exception:  # noqa: BLE001
-            pass
-        r.outcome = (f"link lost ({r.lost}): emergency stop sent; without setpoints its commander watchdog "
-                     "levels it after 0.5 s and stops its motors after 2 s")
-        self.event("emergency_stop", robot=r.name, reason=r.lost)
-
-    def _abort(self, reason: str) -> None:
-        """Land whatever is flying; nothing to do if the flight never started motors."""
-        self.event("abort", reason=reason)
-        self.say(f"abort    {reason}")
-        if not self.armed:
-            return
-        try:
-            self.phase("abort_landing", detail=reason)
-            with self.lock:
-                self.landing = True
-            self._switch_back(strict=False)
-            self._land()
-        except KeyboardInterrupt:
-            self.say("abort    second Ctrl-C: stopping every motor now")
-            self._emergency_stop_all("second Ctrl-C during the landing")
-        except Exception as exc:  # noqa: BLE001 - the landing failed: stop the motors instead
-            self._emergency_stop_all(f"landing failed ({type(exc).__name__}: {exc})")
-
-    def _emergency_stop_all(self, why: str) -> None:
-        for r in self.robots:
-            if r.connected:
-                try:
-                    r.cf.supervisor.send_emergency_stop()
-                except Exception:  # noqa: BLE001
-                    pass
-                r.outcome = f"emergency-stopped ({why})"
-        self.event("emergency_stop", robots=[r.name for r in self.robots], reason=why)
-
     # -- shutdown ---------------------------------------------------------------------------
 
     def _shutdown(self) -> None:
@@ -852,41 +414,3 @@ class Flight:
 
 def _sigterm(signum, frame):
     raise KeyboardInterrupt  # lands the team like Ctrl-C
-
-
-def _within(seconds: float, func) -> str | None:
-    """Run a blocking cflib call with a deadline: None on success, else why it failed."""
-    result: list = []
-
-    def target():
-        try:
-            func()
-            result.append(None)
-        except Exception as exc:  # noqa: BLE001 - reported to the caller as text
-            text = str(exc).split("\n\n")[0]  # cflib appends tracebacks after a blank line
-            result.append(" ".join(text.split())[:200] or type(exc).__name__)
-
-    thread = threading.Thread(target=target, daemon=True)
-    thread.start()
-    thread.join(seconds)
-    if thread.is_alive():
-        return f"no answer within {seconds:g} s"
-    return result[0]
-
-
-def _close_quietly(scf) -> None:
-    """Close a link without cflib's parting zero-thrust setpoint."""
-    cf = scf.cf
-    link = cf.link
-    if link is not None:
-        cf.link = None
-        try:
-            link.close()
-        except Exception:  # noqa: BLE001
-            pass
-    _within(3.0, cf.close_link)
-    scf._is_link_open = False
-
-
-def _fmt(p) -> str:
-    return "none" if p is None else "[" + ", ".join(f"{c:.3f}" for c in p) + "]"
