@@ -87,13 +87,7 @@ void controllerOutOfTreeInit(void)
 #include "cabletrans_vars.def"
     defaults_done = true;
   }
-#undef CT_PARAM
-#undef CT_PARAM_STOCK
-#undef CT_PARAM_GLUE
-#undef CT_LOG
-#undef CT_LOG_GLUE
-#undef CT_LOG_STOCK
-#undef CT_LOG_SITL
+#include "cabletrans_vars_end.h"
 #undef CT_PARAM_GROUP_START
 #undef CT_PARAM_GROUP_STOP
 #undef CT_LOG_GROUP_START
@@ -221,17 +215,11 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const s
 #define CT_LOG_STOCK(group, name, type, unit, meaning)
 #define CT_LOG_SITL(group, name, type, unit, meaning)
 #include "cabletrans_vars.def"
+#include "cabletrans_vars_end.h"
 #undef CT_PARAM_GROUP_START
 #undef CT_PARAM_GROUP_STOP
-#undef CT_PARAM
-#undef CT_PARAM_STOCK
-#undef CT_PARAM_GLUE
 #undef CT_LOG_GROUP_START
 #undef CT_LOG_GROUP_STOP
-#undef CT_LOG
-#undef CT_LOG_GLUE
-#undef CT_LOG_STOCK
-#undef CT_LOG_SITL
 
 #define CT_STRUCT_input s_input
 #define CT_STRUCT_output s_output

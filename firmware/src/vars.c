@@ -42,13 +42,7 @@
 #define CT_LOG_STOCK(group, name, type, unit, meaning) CT_CHECK_NAME(l_, group, name)
 #define CT_LOG_SITL(group, name, type, unit, meaning) CT_CHECK_NAME(l_, group, name)
 #include "cabletrans_vars.def"
-#undef CT_PARAM
-#undef CT_PARAM_STOCK
-#undef CT_PARAM_GLUE
-#undef CT_LOG
-#undef CT_LOG_GLUE
-#undef CT_LOG_STOCK
-#undef CT_LOG_SITL
+#include "cabletrans_vars_end.h"
 
 #define CT_ENTRY(group, name, is_param, type, ro, home, offset, value, min, max) \
   {#group, #name, is_param, CT_TYPE_##type, ro, home, offset, (float)(value), (float)(min), (float)(max)},
@@ -66,13 +60,7 @@ static const ct_var_info table[] = {
 #define CT_LOG_STOCK(group, name, type, unit, meaning)
 #define CT_LOG_SITL(group, name, type, unit, meaning)
 #include "cabletrans_vars.def"
-#undef CT_PARAM
-#undef CT_PARAM_STOCK
-#undef CT_PARAM_GLUE
-#undef CT_LOG
-#undef CT_LOG_GLUE
-#undef CT_LOG_STOCK
-#undef CT_LOG_SITL
+#include "cabletrans_vars_end.h"
 #define CT_PARAM(group, name, type, access, field, value, min, max, unit, meaning)
 #define CT_PARAM_STOCK(group, name, type, access, value, min, max, unit, meaning)
 #define CT_PARAM_GLUE(group, name, type, access, value, min, max, unit, meaning)
