@@ -10,7 +10,7 @@ from typing import Sequence
 from cabletrans_cli.config import Implementation, TeamConfig
 from cabletrans_cli.control.allocation import make_allocator
 from cabletrans_cli.control.cascade import PayloadController
-from cabletrans_cli.control.interface import OFF, Controller, ControllerKind, ControlOutput, Measurement
+from cabletrans_cli.control.interface import OFF, Controller, ControllerKind, Measurement, TeamOutputs
 from cabletrans_cli.control.lee import LeeController
 from cabletrans_cli.control.trajectory import Reference
 
@@ -72,13 +72,13 @@ class ControllerTeam:
         """Robot `robot` runs a fresh controller of `kind` from the next tick (no memory)."""
         self.controllers[robot] = controller(self.config, robot, kind)
 
-    def update(self, t: float, state, references: Sequence[Reference | None]) -> list[ControlOutput]:
+    def update(self, t: float, state, references: Sequence[Reference | None]) -> TeamOutputs:
         """Every robot's output at time t (s): robot i tracks references[i], or is off (None)."""
         positions = tuple(r.position for r in state.robots)
-        return [
+        return TeamOutputs([
             OFF if c is None or ref is None else c.update(t, Measurement(r, state.payload, positions), ref)
             for c, r, ref in zip(self.controllers, state.robots, references)
-        ]
+        ])
 
 
 def build_team(config: TeamConfig, kind: ControllerKind):

@@ -9,6 +9,7 @@ from itertools import combinations
 from typing import Sequence
 
 from cabletrans_cli import vec3 as v
+from cabletrans_cli.control.interface import TeamOutputs
 from cabletrans_cli.physics import State, is_finite
 from cabletrans_cli.vec3 import Vec
 
@@ -152,11 +153,9 @@ class AllocationMonitor:
         self.names = list(names)
         self.failures = 0
 
-    def check(self, t: float, outputs) -> list[Event]:
+    def check(self, t: float, outputs: TeamOutputs) -> list[Event]:
         events = []
-        for name, output in zip(self.names, outputs):
-            allocation = output.allocation
-            if allocation is not None and allocation.status != "solved":
-                self.failures += 1
-                events.append((t, "qp_failure", {"robot": name, "status": allocation.status}))
+        for robot, status in outputs.failures():
+            self.failures += 1
+            events.append((t, "qp_failure", {"robot": self.names[robot], "status": status}))
         return events

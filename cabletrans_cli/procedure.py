@@ -155,12 +155,17 @@ def min_jerk(start: Vec, goal: Vec, t_start: float, duration: float, yaw: float 
     """From start to goal at rest in `duration` s (quintic), then holding goal."""
     delta = v.sub(goal, start)
 
-    def at(now: float) -> Reference:
-        tau = min(max((now - t_start) / duration, 0.0), 1.0)
+    def on_the_way(tau: float) -> Reference:
         s = tau**3 * (10.0 - 15.0 * tau + 6.0 * tau * tau)
         ds = 30.0 * tau * tau * (1.0 - tau) ** 2 / duration
         dds = 60.0 * tau * (1.0 - tau) * (1.0 - 2.0 * tau) / duration**2
         return Reference(v.add(start, v.scale(s, delta)), v.scale(ds, delta), v.scale(dds, delta), yaw)
+
+    before, after = on_the_way(0.0), on_the_way(1.0)  # at rest, most of the time
+
+    def at(now: float) -> Reference:
+        tau = (now - t_start) / duration
+        return before if tau <= 0.0 else after if tau >= 1.0 else on_the_way(tau)
 
     return at
 

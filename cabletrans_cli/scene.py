@@ -176,12 +176,15 @@ class SceneBuilder:
         self._reference = color((0.1, 0.75, 0.2), 0.6)
         self._white = color((1.0, 1.0, 1.0))
         self._ids = [f"robot/{name}" for name in self.robots]
-        # the squares move with the payload only: their corners relative to it are fixed
-        self._squares = [
-            (i, plane_square((0.0, 0.0, 0.0), normal, self.cable_lengths[i]))
-            for i, normals in enumerate(hyperplanes or ())
-            for normal in normals
-        ]
+        # the squares move with the payload only: drawn at its pose, their corners are fixed
+        self._triangles, self._edges = [], []
+        for i, normals in enumerate(hyperplanes or ()):
+            for normal in normals:
+                a, b, c, e = (_xyz(k) for k in plane_square((0.0, 0.0, 0.0), normal, self.cable_lengths[i]))
+                self._triangles.append(
+                    {"points": [a, b, c, a, c, e], "color": self._plane_fill[i], "colors": _NONE, "indices": _NONE}
+                )
+                self._edges.append(_line([a, b, c, e], 0.003, self._plane_edge[i], LINE_LOOP))
 
     @classmethod
     def from_config(cls, config) -> "SceneBuilder":
@@ -247,7 +250,7 @@ class SceneBuilder:
             )
         if payload is not None:
             entities.append(_entity(stamp, "payload", spheres=[_sphere(payload, PAYLOAD_DIAMETER, self._payload)]))
-            if self._squares:
+            if self._triangles:
                 entities.append(self._hyperplanes(stamp, payload))
         if reference is not None:
             entities.append(
@@ -263,18 +266,6 @@ class SceneBuilder:
         return {"deletions": _NONE, "entities": entities}
 
     def _hyperplanes(self, stamp: dict, payload: Sequence[float]) -> dict:
-        triangles, lines = [], []
-        x, y, z = payload
-        for i, corners in self._squares:
-            a, b, c, e = (_xyz((x + cx, y + cy, z + cz)) for cx, cy, cz in corners)
-            triangles.append(
-                {
-                    "pose": _ORIGIN_POSE,
-                    "points": [a, b, c, a, c, e],
-                    "color": self._plane_fill[i],
-                    "colors": _NONE,
-                    "indices": _NONE,
-                }
-            )
-            lines.append(_line([a, b, c, e], 0.003, self._plane_edge[i], LINE_LOOP))
-        return _entity(stamp, "hyperplanes", triangles=triangles, lines=lines)
+        pose = _pose(payload)
+        return _entity(stamp, "hyperplanes", triangles=[{"pose": pose, **t} for t in self._triangles],
+                       lines=[{**edge, "pose": pose} for edge in self._edges])

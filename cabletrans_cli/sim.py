@@ -21,6 +21,7 @@ from cabletrans_cli.config import PhysicsModel, TeamConfig
 from cabletrans_cli.control.interface import ControllerKind
 from cabletrans_cli.control.trajectory import make_trajectory
 from cabletrans_cli.controllers import build_team
+from cabletrans_cli.fast_forward import FastForward
 from cabletrans_cli.log import LogWriter
 from cabletrans_cli.monitors import (
     AllocationMonitor,
@@ -88,8 +89,20 @@ class ReferenceRun:
 
     def commands(self, t: float, state):
         """(outputs, the payload's reference (or the robot's without one), events)."""
+        references, reference = self.references(t)
+        return self.team.update(t, state, references), reference, []
+
+    def references(self, t: float):
+        """(what each robot tracks at time t, the payload's reference (or the robot's))."""
         reference = self.trajectory(t)
-        return self.team.update(t, state, [reference] * self.n), reference, []
+        return [reference] * self.n, reference
+
+    def quiet_ticks(self, tick: int, t: float) -> int:
+        """How many ticks from this one need nothing but their references (fast_forward)."""
+        return self.ticks - tick
+
+    def ticks_ran(self, ticks: int) -> None:
+        pass
 
     def outcome(self) -> tuple[Outcome, str]:
         return Outcome.completed, ""
@@ -137,10 +150,10 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
     if config.ground_height is not None and not config.starts_on_ground:
         ground = GroundMonitor(names, config.ground_height)
     contacts = ContactMonitor() if hybrid else None
-    sq_error, error_samples = 0.0, 0
-    final_error = None
+    tracking = [0.0, 0, math.nan]  # the tracking error: sum of squares (m^2), samples, last (m)
     status, message = Outcome.completed, ""
     forces = None
+    fast = FastForward(config, director.team, physics) if FastForward.applies(config, ground) else None
 
     wall_start = time.perf_counter()
     with LogWriter(log_path, config=config, mode="sim") as log:
@@ -149,20 +162,45 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
             for t, kind, detail in events:  # mostly none: each check returns [] while nothing happens
                 log.event(round(t * 1e9), kind, detail)
 
+        def after_step(state, forces) -> Outcome | None:
+            """The monitors' look at a step's result: how the run ends now, if it does."""
+            record(slack.check(state.t, forces.tensions))
+            if contacts is not None:
+                record(contacts.check(state.t, forces.contacts))
+            if diverged(state):
+                return Outcome.diverged
+            if ground is not None:
+                record(ground.check(state, forces.contacts if hybrid else None))
+                if ground.touched:
+                    return Outcome.ground_contact
+            return None
+
         ticks = TickLogger(log, config)
         try:
             tick = 0
             while not director.done(tick, state.t):
+                # the ticks until the next one the loop must see, natively while nothing happens
+                quiet = min(director.quiet_ticks(tick, state.t), ticks.quiet_ticks(tick)) if fast is not None else 0
+                if quiet and tick:
+                    ran, now, after, changed = fast.run(tick, state, director, quiet, tracking, collisions)
+                    if ran:
+                        tick, state, forces = tick + ran, now, after
+                        end = after_step(state, forces) if changed else None
+                        if end is not None:
+                            status = end
+                            break
+                        continue
                 t = state.t
                 outputs, reference, events = director.commands(t, state)
                 record(events)
                 record(allocations.check(t, outputs))
-                positions = tuple(r.position for r in state.robots)
+                positions = tuple([r.position for r in state.robots])
                 if reference is not None:
                     tracked = state.payload.position if state.payload is not None else positions[0]
-                    final_error = v.norm(v.sub(tracked, reference.position))
-                    sq_error += final_error * final_error
-                    error_samples += 1
+                    error = v.norm(v.sub(tracked, reference.position))
+                    tracking[0] += error * error
+                    tracking[1] += 1
+                    tracking[2] = error
 
                 if ticks.tick(tick, t, state.payload, state.robots, reference, outputs, forces) and progress is not None:
                     progress(t)
@@ -171,18 +209,11 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
                     status = Outcome.collision
                     break
 
-                state, forces = physics.step(state, [o.command.motor_forces for o in outputs], dt, substeps)
-                record(slack.check(state.t, forces.tensions))
-                if contacts is not None:
-                    record(contacts.check(state.t, forces.contacts))
-                if diverged(state):
-                    status = Outcome.diverged
+                state, forces = physics.step(state, outputs.motor_commands(), dt, substeps)
+                end = after_step(state, forces)
+                if end is not None:
+                    status = end
                     break
-                if ground is not None:
-                    record(ground.check(state, forces.contacts if hybrid else None))
-                    if ground.touched:
-                        status = Outcome.ground_contact
-                        break
                 tick += 1
             else:
                 status, message = director.outcome()
@@ -199,8 +230,8 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
                 state.t,
                 time.perf_counter() - wall_start,
                 Path(log_path),
-                final_error,
-                math.sqrt(sq_error / error_samples) if error_samples else math.nan,
+                tracking[2] if tracking[1] else None,
+                math.sqrt(tracking[0] / tracking[1]) if tracking[1] else math.nan,
                 collisions.min_distance,
                 collisions.collisions,
                 slack.slack_events,

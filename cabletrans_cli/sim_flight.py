@@ -87,18 +87,31 @@ class SimulatedFlight:
         """(outputs, the payload's reference while the payload controller tracks it, events)."""
         events = []
         if self.looks % self.look_every == 0:
+            # a landing that has ended stays ended, whatever the procedure does next
+            self.motors_on = [on and t < idle for on, idle in zip(self.motors_on, self.idle_at)]
             obs = self._observe(t, state)
             actions = self.procedure.update(obs) if self.looks else self.procedure.start(obs)
             events = self._carry_out(t, state, actions)
         self.looks += 1
-        references = []
-        for i, target in enumerate(self.targets):
-            if t >= self.idle_at[i]:
-                self.motors_on[i] = False  # the landing's end: the idle high-level commander's null setpoint
-            references.append(target(t) if self.motors_on[i] and target is not None else None)
-        outputs = self.team.update(t, state, references)
+        references, reference = self.references(t)
+        return self.team.update(t, state, references), reference, events
+
+    def references(self, t: float):
+        """(what each robot tracks at time t, None: its motors are stopped; the payload's
+        reference, None while the payload controller does not track one). No side effects."""
+        # after a landing's end the idle high-level commander sends its null setpoint
+        references = [target(t) if on and target is not None and t < idle else None
+                      for target, on, idle in zip(self.targets, self.motors_on, self.idle_at)]
         reference = self.procedure.payload_reference
-        return outputs, (reference(t) if reference is not None else None), events
+        return references, (reference(t) if reference is not None else None)
+
+    def quiet_ticks(self, tick: int, t: float) -> int:
+        """How many ticks from this one need nothing of the procedure (see fast_forward)."""
+        return (-self.looks) % self.look_every
+
+    def ticks_ran(self, ticks: int) -> None:
+        """`ticks` quiet ticks ran elsewhere (fast_forward)."""
+        self.looks += ticks
 
     def outcome(self) -> tuple[Outcome, str]:
         if self.procedure.fault is not None:

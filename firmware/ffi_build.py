@@ -1,7 +1,7 @@
 """cffi (API mode) build of the firmware library as the extension cabletrans_cli.firmware._native.
 
-The declarations come from firmware/include/cabletrans.h itself (and host/team.h, the
-simulator's team call, which only the bindings have), so the bindings cannot drift from the C
+The declarations come from firmware/include/cabletrans.h itself (and host/: the simulator's
+team call and hybrid physics step, which only the bindings have), so the bindings cannot drift from the C
 API: constants that are expressions and array lengths are left for the compiler.
 The parameter and log-variable table (cabletrans_vars.def) is compiled in as the text
 ct_vars_def, so an installed package carries exactly the table its code was built with.
@@ -13,8 +13,8 @@ from pathlib import Path
 from cffi import FFI
 
 HERE = Path(__file__).resolve().parent
-SOURCES = ["src/controller.c", "src/allocation.c", "src/qp.c", "src/vars.c", "host/team.c"]
-HEADERS = ["include/cabletrans.h", "include/cabletrans_vars.h", "host/team.h"]
+SOURCES = ["src/controller.c", "src/allocation.c", "src/qp.c", "src/vars.c", "host/team.c", "host/mujoco_step.c", "host/fast_forward.c"]
+HEADERS = ["include/cabletrans.h", "include/cabletrans_vars.h", "host/team.h", "host/mujoco_step.h", "host/fast_forward.h"]
 TABLE = HERE / "include" / "cabletrans_vars.def"
 
 

@@ -12,7 +12,7 @@ import numpy as np
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import AllocationMethod, Hyperplane, TeamConfig
-from cabletrans_cli.control.interface import LAST_FEASIBLE, MIN_NORM, Allocation, fallback_status
+from cabletrans_cli.control.interface import LAST_FEASIBLE, MIN_NORM, SOLVED, Allocation, fallback_status
 from cabletrans_cli.vec3 import Vec
 
 
@@ -26,7 +26,7 @@ class MinNorm:
 
     def allocate(self, force: Vec, robot_positions: tuple[Vec, ...], payload_position: Vec) -> Allocation:
         share = v.scale(1.0 / self.team_size, force)
-        return Allocation(tuple(share for _ in range(self.team_size)), self.method, "solved")
+        return Allocation(tuple(share for _ in range(self.team_size)), self.method, SOLVED)
 
 
 # A polytope inside the ball |mu| <= T: |mu . d| <= b for the 3 axes and 4 diagonals d.
@@ -190,7 +190,7 @@ class QpAllocator:
             if violation <= 1e-6:
                 mu = tuple(tuple(x[3 * i : 3 * i + 3].tolist()) for i in range(self.n))
                 self.last_feasible = mu
-                return Allocation(mu, self.method, "solved", info.iter, info.solve_time * 1e6)
+                return Allocation(mu, self.method, SOLVED, info.iter, info.solve_time * 1e6)
             status = f"violates constraints by {violation:.2g} N"
         fallback = LAST_FEASIBLE if self.last_feasible is not None else MIN_NORM
         mu = self.last_feasible or self.min_norm.allocate(force, robot_positions, payload_position).mu
@@ -241,7 +241,7 @@ def hover_problem(config: TeamConfig) -> str | None:
         )
     positions = tuple(r.formation for r in config.robots)
     allocation = make_allocator(config).allocate((0.0, 0.0, weight), positions, config.payload.position)
-    if allocation.status == "solved":
+    if allocation.status == SOLVED:
         return None
     if allocation.status.startswith("maximum iterations"):
         return (f"controller.qp.max_iterations: the solver stops after {qp.max_iterations} before it has solved "

@@ -9,7 +9,7 @@ payload cascade (`cascade.PayloadController`), and their C firmware twins
 from __future__ import annotations
 
 from enum import Enum
-from typing import NamedTuple, Optional, Protocol
+from typing import NamedTuple, Optional, Protocol, Sequence
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.control.trajectory import Reference
@@ -41,7 +41,7 @@ class Allocation(NamedTuple):
 
     mu: tuple[Vec, ...]  # N, desired force of each cable on the payload
     method: str  # an AllocationMethod value
-    status: str  # "solved", or why a fallback was used (see fallback_status)
+    status: str  # SOLVED, or why a fallback was used (see fallback_status)
     iterations: int = 0
     solve_time_us: float = 0.0
 
@@ -64,6 +64,36 @@ class ControllerKind(Enum):
 
 
 OFF = ControlOutput(Command(0.0, v.ZERO, (0.0, 0.0, 0.0, 0.0), v.IDENTITY_QUAT, v.ZERO), None)  # motors stopped
+
+
+SOLVED = "solved"  # an allocation's status when its answer was used
+
+
+class TeamOutputs(Sequence[ControlOutput]):
+    """One control tick's outputs of a whole team, robot by robot, with the two things a
+    simulation reads at every tick: the motor commands and the allocations that fell back."""
+
+    def __init__(self, outputs: Sequence[ControlOutput]):
+        self._outputs = outputs
+
+    def __len__(self) -> int:
+        return len(self._outputs)
+
+    def __getitem__(self, robot):
+        return self._outputs[robot]
+
+    def __iter__(self):
+        return iter(self._outputs)
+
+    def motor_commands(self) -> list[MotorForces]:
+        """N: what each robot's motors are told, as the physics takes them."""
+        return [o.command.motor_forces for o in self]
+
+    def failures(self) -> list[tuple[int, str]]:
+        """(robot, status) of every allocation that could not use its QP's answer."""
+        return [(i, o.allocation.status) for i, o in enumerate(self)
+                if o.allocation is not None and o.allocation.status != SOLVED]
+
 
 
 # what an allocation falls back to when its QP is not solved (Python and C alike)

@@ -6,14 +6,14 @@ them exactly as the firmware does.
 
 from __future__ import annotations
 
-from cabletrans_cli.control.interface import LAST_FEASIBLE, MIN_NORM, fallback_status
+from cabletrans_cli.control.interface import LAST_FEASIBLE, MIN_NORM, SOLVED, fallback_status
 from cabletrans_cli.firmware._native import ffi, lib
 
 MAX_ROBOTS = lib.CT_MAX_ROBOTS  # team size
 MAX_HYPERPLANES = lib.CT_MAX_HYPERPLANES  # given hyperplanes per robot
 
 QP_STATUS = {
-    lib.CT_QP_SOLVED: "solved",
+    lib.CT_QP_SOLVED: SOLVED,
     lib.CT_QP_INFEASIBLE: "primal infeasible",
     lib.CT_QP_MAX_ITER: "maximum iterations reached",
     lib.CT_QP_BAD_INPUT: "bad input",

@@ -12,11 +12,12 @@ import functools
 from typing import Sequence
 
 from cabletrans_cli.config import TeamConfig
-from cabletrans_cli.control.interface import OFF, Allocation, Command, ControlOutput
+from cabletrans_cli.control.interface import OFF, Allocation, Command, ControlOutput, TeamOutputs
 from cabletrans_cli.control.interface import ControllerKind as Kind
 from cabletrans_cli.control.trajectory import Reference
 from cabletrans_cli.firmware.native import allocation_status, ffi, lib
 from cabletrans_cli.firmware.params import parameters
+from cabletrans_cli.model import MotorForces
 
 _KINDS = {Kind.off: lib.CT_TEAM_OFF, Kind.single: lib.CT_TEAM_SINGLE, Kind.payload: lib.CT_TEAM_PAYLOAD}
 _STATE, _REFERENCE, _OUTPUT = lib.CT_TEAM_STATE, lib.CT_TEAM_REFERENCE, lib.CT_TEAM_OUTPUT
@@ -38,7 +39,7 @@ class FirmwareTeam:
         self._payload = ffi.new("double[]", 6) if config.payload is not None else ffi.NULL
         self._references = ffi.new("double[]", n * _REFERENCE)
         self._stride = _OUTPUT + 3 * n
-        self._out = ffi.new("double[]", n * self._stride)
+        self.output_block = ffi.new("double[]", n * self._stride)  # ct_team_update's out
         self._running = [Kind.off] * n
         for i in range(n):
             self.run(i, kind)
@@ -49,45 +50,82 @@ class FirmwareTeam:
         lib.ct_reset(self.states + robot)
         self._running[robot] = kind  # written into self.kinds by each update
 
-    def update(self, t: float, state, references: Sequence[Reference | None]) -> list[ControlOutput]:
+    def update(self, t: float, state, references: Sequence[Reference | None]) -> TeamOutputs:
         """Every robot's output at time t (s): robot i tracks references[i], or is off (None)."""
-        n, running = self.n, self._running
-        self._robots[0 : n * _STATE] = [c for r in state.robots for part in r for c in part]
+        n = self.n
+        self._robots[0 : n * _STATE] = [c for r in state.robots for c in (*r.position, *r.velocity, *r.attitude, *r.body_rate)]
         if state.payload is not None:
             self._payload[0:6] = state.payload.position + state.payload.velocity
+        kinds, refs = self.commands(references)
+        self._references[0 : n * _REFERENCE] = refs
+        self.kinds[0:n] = kinds
+        lib.ct_team_update(n, self.params, self.states, self.inputs, self.outputs, self.kinds, self._robots,
+                           self._payload, self._references, self.output_block)
+        return _Outputs(self, ffi.unpack(self.output_block, n * self._stride), kinds)
+
+    def commands(self, references: Sequence[Reference | None]) -> tuple[list[int], list[float]]:
+        """What ct_team_update takes for these references: each robot's kind (off without a
+        reference) and the references' values (CT_TEAM_REFERENCE per robot)."""
         refs: list[float] = []
         kinds = []
-        for ref, kind in zip(references, running):
+        for ref, kind in zip(references, self._running):
             if ref is None or kind is Kind.off:
                 refs += _NO_REFERENCE
                 kinds.append(lib.CT_TEAM_OFF)
             else:
-                refs += ref.position
-                refs += ref.velocity
-                refs += ref.acceleration
-                refs.append(ref.yaw)
+                refs.extend((*ref.position, *ref.velocity, *ref.acceleration, ref.yaw))
                 kinds.append(_KINDS[kind])
-        self._references[0 : n * _REFERENCE] = refs
-        self.kinds[0:n] = kinds
-        lib.ct_team_update(n, self.params, self.states, self.inputs, self.outputs, self.kinds, self._robots,
-                           self._payload, self._references, self._out)
-        out = ffi.unpack(self._out, n * self._stride)
-        outputs = []
-        for i, kind in enumerate(kinds):
-            if kind == lib.CT_TEAM_OFF:
-                outputs.append(OFF)
-                continue
-            k = i * self._stride
-            thrust, tx, ty, tz, f1, f2, f3, f4, qx, qy, qz, qw, mx, my, mz, status, fallback, iterations, us, finite = \
-                out[k : k + _OUTPUT]
-            command = Command(thrust, (tx, ty, tz), (f1, f2, f3, f4), (qx, qy, qz, qw), (mx, my, mz))
-            allocation = None
+        return kinds, refs
+
+    def output(self, robot: int, kind: int, out: list[float]) -> ControlOutput:
+        """Robot `robot`'s ControlOutput from the values of the team's output block."""
+        if kind == lib.CT_TEAM_OFF:
+            return OFF
+        k = robot * self._stride
+        thrust, tx, ty, tz, f1, f2, f3, f4, qx, qy, qz, qw, mx, my, mz, status, fallback, iterations, us, finite = \
+            out[k : k + _OUTPUT]
+        command = Command(thrust, (tx, ty, tz), (f1, f2, f3, f4), (qx, qy, qz, qw), (mx, my, mz))
+        allocation = None
+        if kind == lib.CT_TEAM_PAYLOAD:
+            it = iter(out[k + _OUTPUT : k + self._stride])
+            text = _status(int(status), int(fallback), bool(finite))
+            allocation = Allocation(tuple(zip(it, it, it)), self.method, text, int(iterations), us)
+        return ControlOutput(command, allocation)
+
+
+class _Outputs(TeamOutputs):
+    """One tick's outputs, built from the C output block only where asked for: most ticks need
+    just the motor commands and the allocations' statuses."""
+
+    def __init__(self, team: FirmwareTeam, values: list[float], kinds: list[int]):
+        super().__init__([None] * len(kinds))
+        self._team, self._values, self._kinds = team, values, kinds
+
+    def __getitem__(self, robot):
+        if isinstance(robot, slice):
+            return [self[i] for i in range(len(self))[robot]]
+        output = self._outputs[robot]
+        if output is None:
+            output = self._outputs[robot] = self._team.output(robot, self._kinds[robot], self._values)
+        return output
+
+    def __iter__(self):
+        return (self[robot] for robot in range(len(self._kinds)))
+
+    def motor_commands(self) -> list[MotorForces]:
+        values, stride = self._values, self._team._stride
+        return [OFF.command.motor_forces if kind == lib.CT_TEAM_OFF else tuple(values[k + 4 : k + 8])
+                for kind, k in zip(self._kinds, range(0, len(values), stride))]
+
+    def failures(self) -> list[tuple[int, str]]:
+        values, stride = self._values, self._team._stride
+        out = []
+        for i, kind in enumerate(self._kinds):
             if kind == lib.CT_TEAM_PAYLOAD:
-                it = iter(out[k + _OUTPUT : k + self._stride])
-                text = _status(int(status), int(fallback), bool(finite))
-                allocation = Allocation(tuple(zip(it, it, it)), self.method, text, int(iterations), us)
-            outputs.append(ControlOutput(command, allocation))
-        return outputs
+                status, fallback, _, _, finite = values[i * stride + 15 : i * stride + _OUTPUT]
+                if status != lib.CT_QP_SOLVED or fallback != lib.CT_FALLBACK_NONE or not finite:
+                    out.append((i, _status(int(status), int(fallback), bool(finite))))
+        return out
 
 
 _NO_REFERENCE = [0.0] * _REFERENCE

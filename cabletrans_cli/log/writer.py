@@ -123,6 +123,7 @@ class LogWriter:
             self._context = foxglove.Context()
             options = MCAPWriteOptions(
                 compression=MCAPCompression.Zstd,
+                compression_level=1,  # zstd's fastest: half the default's time, and no larger on these logs
                 chunk_size=chunk_bytes,
                 compression_threads=0,  # compress in the calling thread: runs go in parallel instead
                 profile="",

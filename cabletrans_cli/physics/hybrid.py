@@ -13,18 +13,24 @@ The model (built from the config as MJCF text, `mjcf`):
   (model.wrench); a motor lag (config.motors.time_constant) is the actuators' exact first-order
   filter, which equals the lag of each motor since the mixer is linear.
 Semi-implicit Euler at physics_step, as the taut model. Quaternions are (x, y, z, w) here and
-(w, x, y, z) in MuJoCo.
+(w, x, y, z) in MuJoCo. A control tick's steps run in one C call (firmware/host/mujoco_step.c:
+limits and mixer, MuJoCo's own mj_step, and the state, forces and tensions read back); each
+cable's tension is its tendon's limit force, a sensor of the model.
 """
 
 from __future__ import annotations
 
+import ctypes
+import functools
 import math
+from pathlib import Path
+from typing import Sequence
 
 import mujoco
 import numpy as np
 
-
 from cabletrans_cli.config import TeamConfig
+from cabletrans_cli.firmware.native import ffi, lib
 from cabletrans_cli.model import CONTACT_HALF_SIZE, MotorForces, RobotModel
 from cabletrans_cli.physics.state import Forces, State
 from cabletrans_cli.state import PayloadState, RobotState
@@ -44,31 +50,68 @@ class HybridTeam:
         self.model = mujoco.MjModel.from_xml_string(mjcf(config))
         self.data = mujoco.MjData(self.model)
         m = self.model
-        self._robot_bodies = [m.body(_body(k)).id for k in range(len(self.names))]
+        n = len(self.names)
+        self._robot_bodies = [m.body(_body(k)).id for k in range(n)]
         self._qpos = [int(m.jnt_qposadr[m.body_jntadr[b]]) for b in self._robot_bodies]
         self._qvel = [int(m.jnt_dofadr[m.body_jntadr[b]]) for b in self._robot_bodies]
         if self.has_payload:
             body = m.body(PAYLOAD).id
             self._payload_qpos = int(m.jnt_qposadr[m.body_jntadr[body]])
             self._payload_qvel = int(m.jnt_dofadr[m.body_jntadr[body]])
-        # the team's mixers as one block-diagonal matrix: every robot's motor forces -> its
-        # thrust and body torques, four entries per robot as the actuators are ordered
-        n = len(self.names)
-        self._mixer = np.zeros((4 * n, 4 * n))
-        for i, model in enumerate(self.robot_models):
-            self._mixer[4 * i : 4 * i + 4, 4 * i : 4 * i + 4] = _mixer(model)
-        self._unmixer = np.linalg.inv(self._mixer)
-        self._max_force = np.repeat([model.max_motor_force for model in self.robot_models], 4)
         self._timestep = float(m.opt.timestep)
         # body id -> the name events and the scene use: the robot's, "payload", "ground"
         self._body_names = {b: name for b, name in zip(self._robot_bodies, self.names)}
         self._body_names[0] = GROUND
         if self.has_payload:
             self._body_names[m.body(PAYLOAD).id] = PAYLOAD
-        self._lengths = [r.cable.length for r in config.robots] if self.has_payload else []
         self._last: State | None = None
-        self._touching: tuple = ((), ())  # (geom pairs in contact, the body pairs they name): one step's cache
+        self._touching: tuple = ((), ())  # (contact counts, the pairs touching): one step's cache
         self._lag = config.motors.time_constant > 0.0
+        self._pairs = [names for names, _ in contact_pairs(config)]  # in the order of their sensors
+        self.native, self._keep = self._native_step(n)
+        self._commands = ffi.new("double[]", 4 * n)
+        self._row_length = self.native.state_size + 8 * n + self.native.cables + len(self._pairs)  # CT_MUJOCO_ROW
+        # where the row holds each robot's state, the payload's, each robot's forces, the tensions, the contacts
+        self._robot_rows = range(0, 13 * n, 13)
+        self._payload_row = 13 * n
+        self._force_rows = range(self.native.state_size, self.native.state_size + 8 * n, 8)
+        self._tensions_row = self.native.state_size + 8 * n
+        self._contacts_row = self._tensions_row + self.native.cables
+        self.row = ffi.new("double[]", self._row_length)
+
+    def _native_step(self, n: int):
+        """The C side of a step (firmware/host/mujoco_step.h): MuJoCo's arrays and every robot's
+        mixer, and the buffers it points into (kept alive with it)."""
+        m, d = self.model, self.data
+        nq = m.nq
+        # where each value of the State lives in qpos, or nq + its place in qvel, in the State's
+        # order: per robot position, velocity, attitude (x, y, z, w; MuJoCo's is w, x, y, z) and
+        # body rate, then the payload's position and velocity
+        gather = [i for a, b in zip(self._qpos, self._qvel)
+                  for i in (a, a + 1, a + 2, nq + b, nq + b + 1, nq + b + 2, a + 4, a + 5, a + 6, a + 3,
+                            nq + b + 3, nq + b + 4, nq + b + 5)]
+        if self.has_payload:
+            a, b = self._payload_qpos, nq + self._payload_qvel
+            gather += [a, a + 1, a + 2, b, b + 1, b + 2]
+        mixers = [_mixer(model) for model in self.robot_models]
+        keep = {
+            "gather": ffi.new("int[]", gather),
+            "mixer": ffi.new("double[]", [x for mix in mixers for x in mix.ravel().tolist()]),
+            "unmixer": ffi.new("double[]", [x for mix in mixers for x in np.linalg.inv(mix).ravel().tolist()]),
+            "max_force": ffi.new("double[]", [model.max_motor_force for model in self.robot_models]),
+        }
+        s = ffi.new("ct_mujoco *")
+        s.n, s.state_size, s.cables, s.lag = n, len(gather), n if self.has_payload else 0, int(self._lag)
+        s.pairs = len(self._pairs)
+        s.step = ffi.cast("ct_mj_step", _mj_step_address())
+        s.model, s.data = ffi.cast("void *", m._address), ffi.cast("void *", d._address)  # the C structs
+        s.nq = nq
+        s.qpos, s.qvel, s.ctrl = _pointer(d.qpos), _pointer(d.qvel), _pointer(d.ctrl)
+        s.act = _pointer(d.act) if self._lag else ffi.NULL
+        s.tensions = _pointer(d.sensordata) if self.has_payload else ffi.NULL
+        s.contacts = _pointer(d.sensordata[s.cables :])
+        s.gather, s.mixer, s.unmixer, s.max_force = keep["gather"], keep["mixer"], keep["unmixer"], keep["max_force"]
+        return s, keep
 
     @classmethod
     def from_config(cls, config: TeamConfig) -> tuple["HybridTeam", State]:
@@ -87,11 +130,11 @@ class HybridTeam:
                 if _taut(r.start_position, p.position, r.cable.length):  # hanging: moving with it
                     d.qvel[dof : dof + 3] = p.velocity
         mujoco.mj_forward(team.model, d)
-        state = team._state()
-        team._last = state
+        lib.ct_mujoco_read(team.native, team.row)
+        state, _ = team.read()
         return team, state
 
-    def step(self, state: State, motor_commands: list[MotorForces], dt: float, substeps: int = 1
+    def step(self, state: State, motor_commands: Sequence[MotorForces], dt: float, substeps: int = 1
              ) -> tuple[State, Forces]:
         """Advance by substeps * dt with the motor commands held. The team's state lives in
         MuJoCo: `state` must be the one this backend last returned."""
@@ -99,16 +142,9 @@ class HybridTeam:
             raise ValueError("the hybrid physics steps from the state it returned last")
         if abs(dt - self._timestep) > 1e-12:
             raise ValueError(f"the hybrid physics steps {self._timestep} s at a time")
-        # each motor within [0, max], then the wrench the actuators apply
-        limited = np.array(motor_commands, dtype=float).ravel()
-        np.minimum(np.maximum(limited, 0.0, out=limited), self._max_force, out=limited)
-        d = self.data
-        np.matmul(self._mixer, limited, out=d.ctrl)
-        mujoco.mj_step(self.model, d, nstep=substeps)
-        state = self._state()
-        self._last = state
-        # lagging motors produce what the state says; ideal ones what they are commanded (limited)
-        return state, self._forces(state.motors or _fours(limited.tolist()))
+        self._commands[0 : len(self._commands)] = [f for forces in motor_commands for f in forces]
+        lib.ct_mujoco_step(self.native, self._commands, substeps, self.row)
+        return self.read()
 
     def ground_forces(self) -> dict[str, float]:
         """N: the ground's normal force on each body touching it now."""
@@ -133,66 +169,54 @@ class HybridTeam:
 
     # -- reading the simulation -----------------------------------------------------------
 
-    def _state(self) -> State:
-        d = self.data
-        qpos, qvel = d.qpos.tolist(), d.qvel.tolist()  # plain floats: small vectors are faster so
-        robots = [
-            RobotState((qpos[a], qpos[a + 1], qpos[a + 2]), (qvel[b], qvel[b + 1], qvel[b + 2]),
-                       (qpos[a + 4], qpos[a + 5], qpos[a + 6], qpos[a + 3]),  # MuJoCo's (w, x, y, z)
-                       (qvel[b + 3], qvel[b + 4], qvel[b + 5]))
-            for a, b in zip(self._qpos, self._qvel)
-        ]
+    def read(self) -> tuple[State, Forces]:
+        """The state and the last step's forces, from the row the C side filled (by a step,
+        or by steps taken in C from outside: fast_forward); the state is the one to step from."""
+        x = ffi.unpack(self.row, self._row_length)  # plain floats: small vectors are faster so
+        robots = tuple([
+            RobotState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]),
+                       (x[k + 6], x[k + 7], x[k + 8], x[k + 9]), (x[k + 10], x[k + 11], x[k + 12]))
+            for k in self._robot_rows
+        ])
         payload = None
         if self.has_payload:
-            adr, dof = self._payload_qpos, self._payload_qvel
-            payload = PayloadState((qpos[adr], qpos[adr + 1], qpos[adr + 2]), (qvel[dof], qvel[dof + 1], qvel[dof + 2]))
-        # ideal motors produce what they are commanded (within their limits): State.motors None
-        motors = self._motor_forces() if self._lag else None
-        return State(d.time, tuple(robots), payload, None, None, motors)
-
-    def _wrenches(self) -> np.ndarray:
-        """Thrust and body torques each robot's motors produce now, four entries per robot."""
-        d = self.data
-        return d.act if self._lag else d.ctrl
-
-    def _motor_forces(self) -> tuple[MotorForces, ...]:
-        return _fours(np.matmul(self._unmixer, self._wrenches()).tolist())  # the mixer's inverse
-
-    def _forces(self, produced: tuple[MotorForces, ...]) -> Forces:
-        d = self.data
-        wrench = self._wrenches().tolist()
-        tensions = [0.0] * len(self._lengths)
-        if d.nl:  # taut cables: MuJoCo puts limit rows after equality and friction rows, and
-            # the tendons' are the model's only limits (free joints have none)
-            rows = slice(d.ne + d.nf, d.ne + d.nf + d.nl)
-            for cable, force in zip(d.efc_id[rows].tolist(), d.efc_force[rows].tolist()):
-                tensions[cable] = force
-        return Forces(
-            tuple(wrench[0::4]),
-            tuple(zip(wrench[1::4], wrench[2::4], wrench[3::4])),
-            tuple(tensions),
+            k = self._payload_row
+            payload = PayloadState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]))
+        k, end = self.native.state_size, self._tensions_row
+        produced = tuple([(x[j + 4], x[j + 5], x[j + 6], x[j + 7]) for j in self._force_rows])
+        forces = Forces(
+            tuple(x[k:end:8]),
+            tuple([(x[j + 1], x[j + 2], x[j + 3]) for j in self._force_rows]),
+            tuple(x[end : self._contacts_row]),
             None,
             produced,
-            self._contacts(),
+            self._contacts(x[self._contacts_row :]),
         )
+        # ideal motors produce what they are commanded (within their limits): State.motors None
+        self._last = State(self.data.time, robots, payload, None, None, produced if self._lag else None)
+        return self._last, forces
 
-    def _contacts(self) -> tuple[tuple[str, str], ...]:
-        """The pairs of bodies in contact, each sorted, in sorted order."""
-        d = self.data
-        if not d.ncon:
-            return ()
-        geoms = d.contact.geom[: d.ncon].tolist()
-        if geoms != self._touching[0]:  # mostly the same contacts step after step
-            bodies, names = self.model.geom_bodyid, self._body_names
-            pairs = {tuple(sorted((names[bodies[g1]], names[bodies[g2]]))) for g1, g2 in geoms}
-            self._touching = (geoms, tuple(sorted(pairs)))
+    def _contacts(self, counts: list[float]) -> tuple[tuple[str, str], ...]:
+        """The pairs of bodies in contact, each sorted, in sorted order; counts: each pair's
+        contacts, from its sensor."""
+        if counts != self._touching[0]:  # mostly the same contacts step after step
+            self._touching = (counts, tuple([pair for pair, count in zip(self._pairs, counts) if count > 0.0]))
         return self._touching[1]
 
 
-def _fours(values: list[float]) -> tuple[MotorForces, ...]:
-    """Four values per robot, as one tuple per robot."""
-    it = iter(values)
-    return tuple(zip(it, it, it, it))
+def _pointer(array: np.ndarray):
+    """A C pointer to the data of one of MuJoCo's arrays (fixed for the life of its MjData)."""
+    return ffi.cast("double *", array.ctypes.data)
+
+
+@functools.lru_cache(maxsize=None)
+def _mj_step_address() -> int:
+    """MuJoCo's mj_step, from the library the mujoco package has loaded."""
+    folder = Path(mujoco.__file__).parent
+    for pattern in ("libmujoco.so*", "libmujoco*.dylib", "mujoco.dll"):
+        for path in sorted(folder.glob(pattern)):
+            return ctypes.cast(ctypes.CDLL(str(path)).mj_step, ctypes.c_void_p).value
+    raise RuntimeError(f"MuJoCo's library is not in {folder}")
 
 
 def _taut(robot: Vec, payload: Vec, length: float) -> bool:
@@ -210,12 +234,28 @@ def _body(index: int) -> str:
     return f"robot{index}"  # MuJoCo's names for the robots, whatever the spec calls them
 
 
+def contact_pairs(config: TeamConfig) -> list[tuple[tuple[str, str], tuple[str, str]]]:
+    """Every pair of bodies that can touch, as the pair of names events use (each sorted, in
+    sorted order) and the pair of MJCF attributes its contact sensor matches them by."""
+    bodies = [(name, f'body{{}}="{_body(k)}"') for k, name in enumerate(config.robot_names)]
+    if config.payload is not None:
+        bodies.append((PAYLOAD, f'body{{}}="{PAYLOAD}"'))
+    if config.ground_height is not None:
+        bodies.append((GROUND, f'geom{{}}="{GROUND}"'))
+    pairs = []
+    for i, (a, match_a) in enumerate(bodies):
+        for b, match_b in bodies[i + 1 :]:
+            (first, m1), (second, m2) = sorted(((a, match_a), (b, match_b)))
+            pairs.append(((first, second), (m1.format(1), m2.format(2))))
+    return sorted(pairs)
+
+
 def mjcf(config: TeamConfig) -> str:
     """The MuJoCo model of the config's team (MJCF XML)."""
     dt = config.physics_step
     tau = config.motors.time_constant
     hx, hy, hz = CONTACT_HALF_SIZE
-    bodies, actuators, tendons = [], [], []
+    bodies, actuators, tendons, sensors = [], [], [], []
     dyn = f'dyntype="filterexact" dynprm="{tau!r}"' if tau > 0.0 else ""
     for r in config.robots:
         m, name = r.model, _body(r.index)
@@ -239,17 +279,21 @@ def mjcf(config: TeamConfig) -> str:
         stiffness = CABLE_TIME_CONSTANT_STEPS * dt
         for r in config.robots:
             tendons.append(
-                f'<spatial limited="true" range="0 {r.cable.length!r}" solreflimit="{stiffness!r} 1">'
+                f'<spatial name="cable{r.index}" limited="true" range="0 {r.cable.length!r}" solreflimit="{stiffness!r} 1">'
                 f'<site site="{_body(r.index)}"/><site site="{PAYLOAD}"/></spatial>'
             )
+            sensors.append(f'<tendonlimitfrc tendon="cable{r.index}"/>')  # its tension, N
     ground = ""
     if config.ground_height is not None:
-        ground = f'<geom type="plane" size="0 0 1" pos="0 0 {config.ground_height!r}"/>'
+        ground = f'<geom name="{GROUND}" type="plane" size="0 0 1" pos="0 0 {config.ground_height!r}"/>'
+    for _, (a, b) in contact_pairs(config):
+        sensors.append(f'<contact {a} {b} data="found"/>')  # how many contacts the pair has
     return (
         '<mujoco model="cabletrans">'
         f'<option timestep="{dt!r}" gravity="0 0 {-config.gravity!r}" integrator="Euler"/>'
         f'<worldbody>{ground}{"".join(bodies)}</worldbody>'
         + (f'<tendon>{"".join(tendons)}</tendon>' if tendons else "")
+        + (f'<sensor>{"".join(sensors)}</sensor>' if sensors else "")
         + f'<actuator>{"".join(actuators)}</actuator>'
         "</mujoco>"
     )

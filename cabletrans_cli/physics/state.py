@@ -31,7 +31,10 @@ class Forces(NamedTuple):
     contacts: tuple[tuple[str, str], ...] = ()  # bodies touching ("ground", a robot's name, "payload")
 
 
-def is_finite(state: State, bound: float = 1e4) -> bool:
+DIVERGED = 1e4  # m or rad/s: a position or body rate beyond it has diverged
+
+
+def is_finite(state: State, bound: float = DIVERGED) -> bool:
     """False once the state holds NaN/inf or leaves a sane envelope (diverged).
 
     Positions and rates suffice: a non-finite velocity reaches the positions one step later.

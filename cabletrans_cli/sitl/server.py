@@ -27,6 +27,7 @@ from typing import Callable
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import PhysicsModel, TeamConfig
+from cabletrans_cli.control.interface import TeamOutputs
 from cabletrans_cli.control.trajectory import Reference
 from cabletrans_cli.physics import State, make_physics
 from cabletrans_cli.errors import InputError
@@ -348,7 +349,7 @@ class SitlServer:
         config, state = self.config, self.state
         t = state.t
         motors = [robot.control(t, dt, truth) for robot, truth in zip(self.robots, state.robots)]
-        outputs = [robot.output() for robot in self.robots]
+        outputs = TeamOutputs([robot.output() for robot in self.robots])
         self._record(self.allocations.check(t, outputs))
         self.ticks.tick(k, t, state.payload, state.robots, self._payload_reference(), outputs, self._forces)
         self.mocap.tick(t, state)

@@ -1,0 +1,61 @@
+/*
+ * Steady control ticks of a firmware team on the hybrid physics, all in C: while nothing
+ * happens that the simulator would act on or report (no robots coming closer than the collision
+ * distance or moving apart again, every allocation solved, no cable going slack or taut, no contact starting or
+ * ending, no divergence), the simulator hands whole stretches of ticks to one call instead of
+ * going through Python at each. Each tick is exactly what the simulator's loop does:
+ * ct_team_update on the state MuJoCo holds, then ct_mujoco_step with the motor forces. Host
+ * only, never in the Crazyflie build.
+ */
+#ifndef CABLETRANS_FAST_FORWARD_H
+#define CABLETRANS_FAST_FORWARD_H
+
+#include "mujoco_step.h"
+#include "team.h"
+
+#ifdef __cplusplus
+extern "C" {
+#endif
+
+/* what stopped a stretch of ticks */
+enum ct_ff_stop {
+  CT_FF_DONE = 0,   /* every tick asked for ran and was steady */
+  CT_FF_BEFORE = 1, /* the next tick is not steady before its step: nothing of it ran */
+  CT_FF_AFTER = 2   /* the last tick that ran was stepped, and its step changed something */
+};
+
+typedef struct {
+  /* the team, as firmware.team.FirmwareTeam holds it */
+  const ct_params *params;
+  ct_state *states;
+  ct_input *inputs;
+  ct_output *outputs;
+  ct_state *saved;      /* n: the controllers' states before a tick, to undo one not steady */
+  double *out;          /* the team's output block (ct_team_update) */
+  double *commands;     /* 4 n: the motor forces handed to the physics */
+  /* the watch */
+  double collision_distance; /* m: a pair coming closer, or moving apart, is not steady */
+  const int *touching;       /* per pair of robots (0-1, 0-2, ..., 1-2, ...): 1 while closer */
+  double *closest;           /* per pair: m, its closest approach while closer (updated) */
+  double bound;              /* a position or body rate beyond it has diverged (physics.state) */
+  int tracked;               /* the row's index of the tracked position (payload, else robot 0) */
+  /* what the run has tracked so far; updated tick by tick */
+  double sq_error;      /* m^2: sum of the tracking error squared */
+  double error_samples; /* ticks with a reference */
+  double last_error;    /* m */
+  double min_distance;  /* m: closest approach of any pair */
+} ct_ff;
+
+/* Up to `ticks` ticks from the state in row (as ct_mujoco_step leaves it): tick j runs robot
+   i's kinds[j n + i] on references[(j n + i) CT_TEAM_REFERENCE ...], with the tracked
+   reference position at tracked_references[3 j ...] (NaN: none). Returns the ticks that ran
+   (their steps taken); *stop says why it ended (enum ct_ff_stop). */
+int ct_fast_forward(const ct_mujoco *s, ct_ff *f, int ticks, int nstep, const int *kinds,
+                    const double *references, const double *tracked_references, double *row,
+                    int *stop);
+
+#ifdef __cplusplus
+}
+#endif
+
+#endif
