@@ -12,7 +12,9 @@ from cabletrans_cli.control.allocation import make_allocator
 from cabletrans_cli.control.cascade import PayloadController
 from cabletrans_cli.control.interface import OFF, Controller, ControllerKind, Measurement, TeamOutputs
 from cabletrans_cli.control.lee import LeeController
+from cabletrans_cli.control.track import PayloadTrack
 from cabletrans_cli.control.trajectory import Reference
+from cabletrans_cli.state import PayloadState
 
 
 def build_controllers(config: TeamConfig) -> list[Controller]:
@@ -51,6 +53,7 @@ def payload_controller(config: TeamConfig, index: int) -> Controller:
         config.controller.payload_acceleration,
         config.gravity,
         config.controller.period,
+        config.controller.payload_acceleration_filter,
     )
 
 
@@ -66,19 +69,42 @@ class ControllerTeam:
 
     def __init__(self, config: TeamConfig, kind: ControllerKind):
         self.config = config
-        self.controllers = [controller(config, i, kind) for i in range(len(config.robots))]
+        n = len(config.robots)
+        self.controllers = [controller(config, i, kind) for i in range(n)]
+        alpha = config.controller.payload_velocity_filter
+        self._tracks = [PayloadTrack(alpha) for _ in range(n)]  # each robot's, with sensing
+        self._arrived = [None] * n  # s: when each robot's newest frame arrived
+        self.measured: list[Measurement] | None = None  # what the controllers got last, with sensing
 
     def run(self, robot: int, kind: ControllerKind) -> None:
         """Robot `robot` runs a fresh controller of `kind` from the next tick (no memory)."""
         self.controllers[robot] = controller(self.config, robot, kind)
+        self._tracks[robot] = PayloadTrack(self.config.controller.payload_velocity_filter)
+        self._arrived[robot] = None
 
-    def update(self, t: float, state, references: Sequence[Reference | None]) -> TeamOutputs:
-        """Every robot's output at time t (s): robot i tracks references[i], or is off (None)."""
-        positions = tuple(r.position for r in state.robots)
+    def update(self, t: float, state, references: Sequence[Reference | None], views=None) -> TeamOutputs:
+        """Every robot's output at time t (s): robot i tracks references[i], or is off (None).
+        views: what each robot knows (sensing.View); None: the true state."""
+        if views is None:
+            positions = tuple(r.position for r in state.robots)
+            measured = [Measurement(r, state.payload, positions) for r in state.robots]
+        else:
+            measured = [self._measured(i, view) for i, view in enumerate(views)]
+            self.measured = measured
         return TeamOutputs([
-            OFF if c is None or ref is None else c.update(t, Measurement(r, state.payload, positions), ref)
-            for c, r, ref in zip(self.controllers, state.robots, references)
+            OFF if c is None or ref is None else c.update(t, m, ref)
+            for c, m, ref in zip(self.controllers, measured, references)
         ])
+
+    def _measured(self, robot: int, view) -> Measurement:
+        """Robot `robot`'s measurement from its view: the payload as its tracker has it."""
+        frame, track = view.frame, self._tracks[robot]
+        if frame.payload is not None and frame.arrived != self._arrived[robot]:
+            last = self._arrived[robot]
+            track.update(frame.payload, frame.arrived - last if last is not None else 0.0)
+            self._arrived[robot] = frame.arrived
+        payload = PayloadState(track.position, track.velocity) if frame.payload is not None else None
+        return Measurement(view.robot, payload, view.team)
 
 
 def build_team(config: TeamConfig, kind: ControllerKind):

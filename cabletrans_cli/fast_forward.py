@@ -8,7 +8,8 @@ the tick-by-tick loop does, and stops at the first tick where anything would hap
 coming closer than the collision distance or moving apart again, an allocation that falls back, a cable going slack or taut,
 a contact starting or ending, a divergence. That tick is then the loop's again, so events, logs
 and results are those of the loop. Used only where a run has no ground monitor (whose impact
-speeds need every step's velocities): a flight, or an airborne start without a ground.
+speeds need every step's velocities) and no sensing (whose views are drawn tick by tick): a
+flight, or an airborne start without a ground.
 """
 
 from __future__ import annotations
@@ -47,7 +48,7 @@ class FastForward:
     @staticmethod
     def applies(config: TeamConfig, ground_monitor) -> bool:
         return (config.physics is PhysicsModel.hybrid and config.controller.implementation is Implementation.firmware
-                and ground_monitor is None)
+                and ground_monitor is None and config.sensing is None)
 
     def run(self, tick: int, state, director, quiet: int, tracking: list[float], collisions):
         """Up to `quiet` ticks from `tick` (time state.t) while nothing happens. tracking:

@@ -34,6 +34,7 @@ from cabletrans_cli.monitors import (
 )
 from cabletrans_cli.outcome import Outcome
 from cabletrans_cli.physics import make_physics
+from cabletrans_cli.sensing import Sensing, measured
 from cabletrans_cli.stops import Terminated, stops
 from cabletrans_cli.tick_log import TickLogger
 
@@ -77,8 +78,10 @@ class RunResult:
 class ReferenceRun:
     """Every robot tracks the config's reference with its controller, for the config's duration."""
 
-    def __init__(self, config: TeamConfig):
+    def __init__(self, config: TeamConfig, sensing: Sensing | None = None):
         self.team = build_team(config, ControllerKind.payload if config.has_payload else ControllerKind.single)
+        self.sensing = sensing
+        self._views = None
         self.n = len(config.robots)
         self.trajectory = make_trajectory(config.reference)
         self.ticks = config.ticks
@@ -90,7 +93,8 @@ class ReferenceRun:
     def commands(self, t: float, state):
         """(outputs, the payload's reference (or the robot's without one), events)."""
         references, reference = self.references(t)
-        return self.team.update(t, state, references), reference, []
+        views = self._views = self.sensing.views(state) if self.sensing is not None else None
+        return self.team.update(t, state, references, views), reference, []
 
     def references(self, t: float):
         """(what each robot tracks at time t, the payload's reference (or the robot's))."""
@@ -102,7 +106,11 @@ class ReferenceRun:
         return self.ticks - tick
 
     def ticks_ran(self, ticks: int) -> None:
-        pass
+        pass  # nothing counts ticks here
+
+    def measured(self):
+        """What each controller got at the last tick (sensing.measured); None: the truth."""
+        return measured(self.team, self._views)
 
     def outcome(self) -> tuple[Outcome, str]:
         return Outcome.completed, ""
@@ -131,12 +139,13 @@ def simulate(
 
 def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], None] | None) -> RunResult:
     physics, state = make_physics(config)
+    sensing = Sensing(config, state) if config.sensing is not None else None
     if config.starts_on_ground:
         from cabletrans_cli.sim_flight import SimulatedFlight
 
-        director = SimulatedFlight(config)
+        director = SimulatedFlight(config, sensing)
     else:
-        director = ReferenceRun(config)
+        director = ReferenceRun(config, sensing)
     names = config.robot_names
     dt = config.physics_step
     substeps = config.control_substeps
@@ -202,7 +211,8 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
                     tracking[1] += 1
                     tracking[2] = error
 
-                if ticks.tick(tick, t, state.payload, state.robots, reference, outputs, forces) and progress is not None:
+                if ticks.tick(tick, t, state.payload, state.robots, reference, outputs, forces, director.measured) \
+                        and progress is not None:
                     progress(t)
                 record(collisions.check(t, positions))
                 if collisions.collisions and config.stop_on_collision:

@@ -11,7 +11,8 @@ The procedure's actions become what the robots' firmware would do with them:
 - `MotorsOff`, `EmergencyStop`, `Stopped`: the motors stop.
 The procedure observes the simulated truth (the mocap frame is the bodies' true positions; no
 estimator, no radio) every procedure.PERIOD, as `fly` looks at it; phases and notes become log
-events.
+events. With the spec's sensing, the robots' controllers get their own views (sensing.py); the
+procedure still looks at the truth.
 """
 
 from __future__ import annotations
@@ -22,6 +23,7 @@ from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.control.interface import ControllerKind
 from cabletrans_cli.controllers import build_team
 from cabletrans_cli.outcome import Outcome
+from cabletrans_cli.sensing import Sensing, measured
 from cabletrans_cli.control.trajectory import make_trajectory
 from cabletrans_cli.procedure import (
     LAND_MARGIN,
@@ -63,8 +65,10 @@ def _top(config: TeamConfig) -> float:
 
 
 class SimulatedFlight:
-    def __init__(self, config: TeamConfig):
+    def __init__(self, config: TeamConfig, sensing: Sensing | None = None):
         self.config = config
+        self.sensing = sensing  # what each robot's controller knows (None: the truth)
+        self._views = None
         n = len(config.robots)
         self.procedure = Procedure(config, [PAYLOAD_CONTROLLER] * n)
         s = config.flight
@@ -94,7 +98,8 @@ class SimulatedFlight:
             events = self._carry_out(t, state, actions)
         self.looks += 1
         references, reference = self.references(t)
-        return self.team.update(t, state, references), reference, events
+        views = self._views = self.sensing.views(state) if self.sensing is not None else None
+        return self.team.update(t, state, references, views), reference, events
 
     def references(self, t: float):
         """(what each robot tracks at time t, None: its motors are stopped; the payload's
@@ -112,6 +117,10 @@ class SimulatedFlight:
     def ticks_ran(self, ticks: int) -> None:
         """`ticks` quiet ticks ran elsewhere (fast_forward)."""
         self.looks += ticks
+
+    def measured(self):
+        """What each controller got at the last tick (sensing.measured); None: the truth."""
+        return measured(self.team, self._views)
 
     def outcome(self) -> tuple[Outcome, str]:
         if self.procedure.fault is not None:

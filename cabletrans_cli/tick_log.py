@@ -4,7 +4,7 @@ scene at SCENE_RATE (never more often than the log rate)."""
 
 from __future__ import annotations
 
-from typing import Optional, Sequence
+from typing import Callable, Optional, Sequence
 
 from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.control.interface import ControlOutput
@@ -34,10 +34,12 @@ class TickLogger:
         reference: Optional[Reference],
         outputs: Sequence[ControlOutput],
         forces: Optional[Forces] = None,
+        measured: Optional[Callable[[], Optional[list]]] = None,
     ) -> bool:
         """Log what is due at control tick `tick` (time t, s); True when the sample was written.
         The reference is the payload's (None: no robot tracks one); `forces` what the physics'
-        last step applied (None before the first)."""
+        last step applied (None before the first); `measured` gives what each controller got
+        with sensing, as (Measurement, the capture time of its frame) per robot."""
         sampled = tick % self.log_every == 0
         scene = tick % self.scene_every == 0
         if not (sampled or scene):
@@ -45,6 +47,8 @@ class TickLogger:
         t_ns = round(t * 1e9)
         if sampled:
             self._sample(t_ns, payload, robots, reference, outputs, forces)
+            for i, (measurement, frame_time) in enumerate((measured() if measured is not None else None) or ()):
+                self.log.robot_view(t_ns, i, measurement, frame_time)
         if scene:
             taut = [tension > 0.0 for tension in forces.tensions] if forces is not None and forces.tensions else None
             grounded = [b for pair in forces.contacts if "ground" in pair for b in pair if b != "ground"] if forces else []

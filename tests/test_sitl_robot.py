@@ -24,6 +24,7 @@ from cabletrans_cli.sitl import crtp
 from cabletrans_cli.sitl.planner import Planner, PlannerState
 from cabletrans_cli.sitl.commander import ABS, VELOCITY
 from cabletrans_cli.sitl.release import Release
+from cabletrans_cli.config import SensingSettings
 from cabletrans_cli.sitl.robot import VirtualCrazyflie
 from cabletrans_cli.sitl.service import yaw_of
 from cabletrans_cli.sitl.supervisor import State
@@ -565,6 +566,17 @@ def test_drop_loses_only_streamed_traffic(exp, table):
         answers(robot, crtp.GENERIC_COMMANDER, 0, struct.pack("<Bffff", crtp.SP_POSITION, 0, 0, 1, 0))
     assert 60 < robot.counters.setpoints < 140
     assert robot.counters.dropped == 200 - robot.counters.setpoints
+
+
+def test_sensing_radio_loss_loses_positions_only(exp, table):
+    sensing = SensingSettings(radio_loss=0.5)
+    robot = VirtualCrazyflie(replace(exp, sensing=sensing), 0, table, rng=random.Random(2))
+    own = struct.pack("<Bhhh", robot.localization.address_id, 100, 0, 300)
+    for _ in range(200):
+        answers(robot, crtp.LOCALIZATION, crtp.LOC_POSITION_PACKED, own)
+        answers(robot, crtp.GENERIC_COMMANDER, 0, struct.pack("<Bffff", crtp.SP_POSITION, 0, 0, 1, 0))
+    assert robot.counters.setpoints == 200  # setpoints are not positions
+    assert 60 < robot.counters.extpos < 140 and robot.counters.dropped == 200 - robot.counters.extpos
 
 
 def test_the_interface_doc_lists_the_table(table):

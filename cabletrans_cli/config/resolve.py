@@ -21,6 +21,7 @@ from cabletrans_cli.config.types import (
     Implementation,
     MocapSettings,
     MotorSettings,
+    SensingSettings,
     PayloadAcceleration,
     PayloadConfig,
     PhysicsModel,
@@ -93,12 +94,37 @@ def resolve(exp: Experiment, source: str = "spec") -> TeamConfig:
             rate=exp.control_rate,
             qp=_qp(exp),
             firmware_params=tuple(sorted(exp.controller.firmware.items())),
+            payload_velocity_filter=exp.controller.payload_velocity_filter,
+            payload_acceleration_filter=exp.controller.payload_acceleration_filter,
         ),
         reference=_reference(exp.reference),
         flight=_flight(exp, source),
         physics=PhysicsModel(exp.physics),
         motors=MotorSettings(exp.motors.time_constant),
+        sensing=_sensing(exp),
         spec_yaml=exp.to_yaml(),
+    )
+
+
+def _sensing(exp: Experiment) -> SensingSettings | None:
+    s = exp.sensing
+    if s is None:
+        return None
+    m, e = s.mocap, s.estimate
+    return SensingSettings(
+        seed=s.seed,
+        mocap_every=round(exp.control_rate / m.rate),
+        mocap_latency=m.latency,
+        mocap_noise=tuple(m.noise),
+        mocap_drop=m.drop,
+        mocap_resolution=m.resolution,
+        radio_delay=s.radio.delay,
+        radio_loss=s.radio.loss,
+        position_noise=e.position_noise,
+        velocity_noise=e.velocity_noise,
+        attitude_noise=e.attitude_noise,
+        rate_noise=e.rate_noise,
+        estimate_lag=e.lag,
     )
 
 

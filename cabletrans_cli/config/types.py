@@ -158,6 +158,10 @@ class ControllerSettings:
     rate: float  # Hz
     qp: QpSettings
     firmware_params: tuple[tuple[str, float], ...] = ()  # the firmware's own parameters by name
+    # low-pass weights of the last estimate: the payload's velocity from the positions it
+    # receives (sensing, and on board), its acceleration from that velocity (estimated)
+    payload_velocity_filter: float = 0.9
+    payload_acceleration_filter: float = 0.0
 
     @property
     def period(self) -> float:
@@ -254,6 +258,26 @@ class MotorSettings:
     time_constant: float = 0.0  # s, first-order lag of each motor's force; 0: ideal motors
 
 
+@dataclass(frozen=True)
+class SensingSettings:
+    """What each robot knows (docs/spec.md, `sensing`): motion-capture frames relayed over the
+    radio, and its own estimate of its state; None in TeamConfig: the true state."""
+
+    seed: int = 0
+    mocap_every: int = 5  # control ticks between frames
+    mocap_latency: float = 0.0  # s
+    mocap_noise: Vec = (0.0, 0.0, 0.0)  # m, standard deviation per axis
+    mocap_drop: float = 0.0  # probability
+    mocap_resolution: float = 0.0  # m; 0: not rounded
+    radio_delay: float = 0.0  # s
+    radio_loss: float = 0.0  # probability, per robot and packet
+    position_noise: float = 0.0  # m
+    velocity_noise: float = 0.0  # m/s
+    attitude_noise: float = 0.0  # rad
+    rate_noise: float = 0.0  # rad/s
+    estimate_lag: float = 0.0  # s
+
+
 # ---------------------------------------------------------------------------------------------
 # the whole run
 
@@ -276,6 +300,7 @@ class TeamConfig:
     flight: Optional[FlightSettings]
     physics: PhysicsModel = PhysicsModel.taut
     motors: MotorSettings = MotorSettings()
+    sensing: Optional[SensingSettings] = None  # None: every controller reads the true state
     # the validated spec it came from, as YAML with every default filled in: logged beside the
     # config as its provenance, not part of it
     spec_yaml: str = field(default="", compare=False, repr=False)

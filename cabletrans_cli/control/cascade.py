@@ -36,6 +36,7 @@ class PayloadController:
         acceleration: PayloadAcceleration,
         gravity: float,
         dt: float,
+        acceleration_filter: float = 0.0,
     ):
         self.index = index
         self.model = model
@@ -48,7 +49,9 @@ class PayloadController:
         self.acceleration = PayloadAcceleration(acceleration)
         self.gravity = gravity
         self.dt = dt
+        self.acceleration_filter = acceleration_filter
         self._last_payload_velocity: Vec | None = None
+        self._payload_acceleration: Vec = v.ZERO  # m/s^2, the estimate (acceleration estimated)
 
     def payload_force(self, payload: PayloadState, reference: Reference) -> Vec:
         return v.scale(self.payload_mass, self.loop.acceleration(payload.position, payload.velocity, reference))
@@ -63,7 +66,11 @@ class PayloadController:
         last, self._last_payload_velocity = self._last_payload_velocity, payload.velocity
         if last is None:
             return up
-        return v.add(v.scale(1.0 / self.dt, v.sub(payload.velocity, last)), up)
+        # the velocity's difference quotient, low-pass filtered (weight a of the last estimate)
+        a = self.acceleration_filter
+        difference = v.scale(1.0 / self.dt, v.sub(payload.velocity, last))
+        self._payload_acceleration = v.add(v.scale(a, self._payload_acceleration), v.scale(1.0 - a, difference))
+        return v.add(self._payload_acceleration, up)
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> ControlOutput:
         payload, me = measurement.payload, measurement.robot

@@ -62,6 +62,8 @@ def _fields(config: TeamConfig, index: int) -> Iterator[tuple[str, float, str]]:
     yield from _vector("kw", gains.cable.kw, "controller.gains.cable.kw")
     controller = config.controller
     yield "acceleration", _ACCELERATION[controller.payload_acceleration], "controller.payload_acceleration"
+    yield "payload_velocity_alpha", controller.payload_velocity_filter, "controller.payload_velocity_filter"
+    yield "payload_acceleration_alpha", controller.payload_acceleration_filter, "controller.payload_acceleration_filter"
     yield "allocation", _ALLOCATION[controller.allocation], "controller.allocation"
     for j, other in enumerate(config.robots):  # each robot solves the whole team's QP
         yield f"hyperplane_count[{j}]", len(other.hyperplanes), f"robots[{j}].hyperplanes"

@@ -12,12 +12,13 @@ import functools
 from typing import Sequence
 
 from cabletrans_cli.config import TeamConfig
-from cabletrans_cli.control.interface import OFF, Allocation, Command, ControlOutput, TeamOutputs
+from cabletrans_cli.control.interface import OFF, Allocation, Command, ControlOutput, Measurement, TeamOutputs
 from cabletrans_cli.control.interface import ControllerKind as Kind
 from cabletrans_cli.control.trajectory import Reference
 from cabletrans_cli.firmware.native import allocation_status, ffi, lib
 from cabletrans_cli.firmware.params import parameters
 from cabletrans_cli.model import MotorForces
+from cabletrans_cli.state import PayloadState
 
 _KINDS = {Kind.off: lib.CT_TEAM_OFF, Kind.single: lib.CT_TEAM_SINGLE, Kind.payload: lib.CT_TEAM_PAYLOAD}
 _STATE, _REFERENCE, _OUTPUT = lib.CT_TEAM_STATE, lib.CT_TEAM_REFERENCE, lib.CT_TEAM_OUTPUT
@@ -41,6 +42,14 @@ class FirmwareTeam:
         self._stride = _OUTPUT + 3 * n
         self.output_block = ffi.new("double[]", n * self._stride)  # ct_team_update's out
         self._running = [Kind.off] * n
+        # with sensing: each robot's payload tracker (ct_track, as on board), the payload and
+        # team positions each robot knows, when its newest frame arrived
+        self._alpha = config.controller.payload_velocity_filter
+        self.tracks = ffi.new("ct_track[]", n)
+        self._payloads = ffi.new("double[]", 6 * n)
+        self._team = ffi.new("double[]", 3 * n * n)
+        self._arrived = [None] * n
+        self._views = None
         for i in range(n):
             self.run(i, kind)
 
@@ -48,20 +57,61 @@ class FirmwareTeam:
         """Robot `robot` runs a fresh controller of `kind` from the next tick (controllerInit:
         no memory)."""
         lib.ct_reset(self.states + robot)
+        lib.ct_track_reset(self.tracks + robot)
+        self._arrived[robot] = None
         self._running[robot] = kind  # written into self.kinds by each update
 
-    def update(self, t: float, state, references: Sequence[Reference | None]) -> TeamOutputs:
-        """Every robot's output at time t (s): robot i tracks references[i], or is off (None)."""
+    def update(self, t: float, state, references: Sequence[Reference | None], views=None) -> TeamOutputs:
+        """Every robot's output at time t (s): robot i tracks references[i], or is off (None).
+        views: what each robot knows (sensing.View); None: the true state."""
         n = self.n
-        self._robots[0 : n * _STATE] = [c for r in state.robots for c in (*r.position, *r.velocity, *r.attitude, *r.body_rate)]
-        if state.payload is not None:
+        robots = state.robots if views is None else [view.robot for view in views]
+        self._robots[0 : n * _STATE] = [c for r in robots for c in (*r.position, *r.velocity, *r.attitude, *r.body_rate)]
+        payload, stride, team = self._payload, 0, ffi.NULL
+        if views is not None:
+            payload, stride, team = self._measured(views), 6, self._team
+        elif state.payload is not None:
             self._payload[0:6] = state.payload.position + state.payload.velocity
         kinds, refs = self.commands(references)
         self._references[0 : n * _REFERENCE] = refs
         self.kinds[0:n] = kinds
         lib.ct_team_update(n, self.params, self.states, self.inputs, self.outputs, self.kinds, self._robots,
-                           self._payload, self._references, self.output_block)
+                           payload, stride, team, self._references, self.output_block)
         return _Outputs(self, ffi.unpack(self.output_block, n * self._stride), kinds)
+
+    def _measured(self, views):
+        """Each robot's payload as its tracker has it (ct_track_update on every new frame, as
+        on board) and the team's positions it knows, into the team call's inputs."""
+        self._views = views
+        if views[0].frame.payload is None:
+            self._team[0 : len(self._team)] = [c for view in views for p in view.team for c in p]
+            return ffi.NULL
+        for i, view in enumerate(views):
+            frame = view.frame
+            if frame.arrived != self._arrived[i]:
+                last = self._arrived[i]
+                lib.ct_track_update(self.tracks + i, self._alpha, frame.payload, frame.arrived - last if last is not None else 0.0)
+                self._arrived[i] = frame.arrived
+        self._payloads[0 : 6 * self.n] = [c for track in self.tracks[0 : self.n]
+                                          for c in (track.position.x, track.position.y, track.position.z,
+                                                    track.velocity.x, track.velocity.y, track.velocity.z)]
+        self._team[0 : len(self._team)] = [c for view in views for p in view.team for c in p]
+        return self._payloads
+
+    @property
+    def measured(self) -> list[Measurement] | None:
+        """What the controllers got last, with sensing (their own estimates, the payload as
+        each robot's tracker has it, the team's positions)."""
+        if self._views is None:
+            return None
+        out = []
+        for view, track in zip(self._views, self.tracks[0 : self.n]):
+            payload = None
+            if view.frame.payload is not None:
+                p, w = track.position, track.velocity
+                payload = PayloadState((p.x, p.y, p.z), (w.x, w.y, w.z))
+            out.append(Measurement(view.robot, payload, view.team))
+        return out
 
     def commands(self, references: Sequence[Reference | None]) -> tuple[list[int], list[float]]:
         """What ct_team_update takes for these references: each robot's kind (off without a

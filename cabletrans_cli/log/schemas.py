@@ -79,6 +79,20 @@ SCHEMAS: dict[str, dict] = {
             "angular_velocity": _vector(3, "Body rates [p, q, r] in the body frame, rad/s."),
         },
     ),
+    "cabletrans.RobotView": _object(
+        "cabletrans.RobotView",
+        "What one robot's controller knows (sensing): its own estimate, the payload as its tracker has it, world frame.",
+        {
+            "position": _vector(3, "Its estimated position [x, y, z], m."),
+            "velocity": _vector(3, "Its estimated velocity [x, y, z], m/s."),
+            "orientation": _vector(4, "Its estimated attitude quaternion [x, y, z, w], body to world."),
+            "angular_velocity": _vector(3, "Its estimated body rates [p, q, r], rad/s."),
+            "payload_position": _vector(3, "The payload's position in the newest frame received, m (with a payload)."),
+            "payload_velocity": _vector(3, "The payload's velocity from the positions received, m/s (with a payload)."),
+            "frame_time": _number("When the newest frame it has received was captured, s."),
+        },
+        required=False,
+    ),
     "cabletrans.RobotCommand": _object(
         "cabletrans.RobotCommand",
         "Controller output of one robot.",
@@ -291,6 +305,7 @@ TOPIC_SCHEMAS: dict[str, str] = {
     "/robots/<robot>/allocation": "cabletrans.Allocation",
     "/robots/<robot>/actuation": "cabletrans.RobotActuation",
     "/robots/<robot>/cable": "cabletrans.Cable",
+    "/robots/<robot>/view": "cabletrans.RobotView",
     EVENTS: "cabletrans.Event",
     SUMMARY: "cabletrans.Summary",
     SCENE: "foxglove.SceneUpdate",

@@ -166,6 +166,9 @@ class LogWriter:
                 self._ch_allocation.append(contract(robot_topic(r, "allocation"), "/robots/<robot>/allocation", meta))
                 self._ch_actuation.append(contract(robot_topic(r, "actuation"), "/robots/<robot>/actuation", meta))
                 self._ch_cable.append(contract(robot_topic(r, "cable"), "/robots/<robot>/cable", meta))
+            # what each controller knows: only with sensing (without, it is the true state)
+            self._ch_view = [contract(robot_topic(r, "view"), "/robots/<robot>/view", {"robot": r})
+                             for r in robots] if config.sensing is not None else []
             self._ch_events = contract(EVENTS, EVENTS)
             self._ch_summary = contract(SUMMARY, SUMMARY)
             self._ch_scene = contract(SCENE, SCENE)
@@ -244,6 +247,21 @@ class LogWriter:
             t_ns,
             _dumps({"thrust": thrust, "torque": torque, "motor_forces": motor_forces}, _default, _OPT),
         )
+
+    def robot_view(self, t_ns: int, robot_index: int, measurement, frame_time: float) -> None:
+        """A control.interface.Measurement (sensing: what the controller got) and the capture
+        time (s) of the frame behind it."""
+        robot, payload = measurement.robot, measurement.payload
+        view = {
+            "position": robot.position,
+            "velocity": robot.velocity,
+            "orientation": robot.attitude,
+            "angular_velocity": robot.body_rate,
+            "frame_time": frame_time,
+        }
+        if payload is not None:
+            view["payload_position"], view["payload_velocity"] = payload.position, payload.velocity
+        self._add(self._ch_view[robot_index], t_ns, _dumps(view, _default, _OPT))
 
     def cable(self, t_ns: int, robot_index: int, tension: float, taut: bool) -> None:
         self._add(self._ch_cable[robot_index], t_ns, _dumps({"tension": tension, "taut": taut}, _default, _OPT))

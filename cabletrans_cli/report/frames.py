@@ -33,9 +33,9 @@ from cabletrans_cli.errors import InputError
 from cabletrans_cli.log import EVENTS, PAYLOAD_REFERENCE, PAYLOAD_STATE, Log, read_log, robot_topic
 from cabletrans_cli.spec import parse_spec
 
-FAMILIES = ("payload", "reference", "state", "command", "actuation", "allocation", "events")
-_XYZ = ("x", "y", "z")
-_VELOCITY = ("vx", "vy", "vz")
+FAMILIES = ("payload", "reference", "state", "command", "actuation", "allocation", "view", "events")
+XYZ = ("x", "y", "z")
+VELOCITY = ("vx", "vy", "vz")
 _MU = ("mu_x", "mu_y", "mu_z")
 
 
@@ -265,7 +265,7 @@ def _robots_frame(
 
 
 def _position_velocity(msgs: list[dict]) -> dict:
-    return {**_columns(_XYZ, _vectors(msgs, "position", 3)), **_columns(_VELOCITY, _vectors(msgs, "velocity", 3))}
+    return {**_columns(XYZ, _vectors(msgs, "position", 3)), **_columns(VELOCITY, _vectors(msgs, "velocity", 3))}
 
 
 def _reference_columns(msgs: list[dict]) -> dict:
@@ -277,6 +277,15 @@ def _state_columns(msgs: list[dict]) -> dict:
         **_position_velocity(msgs),
         **_columns(("qx", "qy", "qz", "qw"), _vectors(msgs, "orientation", 4)),
         **_columns(("wx", "wy", "wz"), _vectors(msgs, "angular_velocity", 3)),
+    }
+
+
+def _view_columns(msgs: list[dict]) -> dict:
+    return {
+        **_position_velocity(msgs),
+        **_columns(("px", "py", "pz"), _vectors(msgs, "payload_position", 3)),
+        **_columns(("pvx", "pvy", "pvz"), _vectors(msgs, "payload_velocity", 3)),
+        "frame_time": _scalars(msgs, "frame_time"),
     }
 
 
@@ -352,6 +361,7 @@ def load_run(path: str | Path) -> Run:
         "command": _robots_frame(log, robots, notes, "command", _command_columns),
         "actuation": _robots_frame(log, robots, notes, "actuation", _actuation_columns),
         "allocation": _robots_frame(log, robots, notes, "allocation", _allocation_columns, skip_mu=True),
+        "view": _robots_frame(log, robots, notes, "view", _view_columns),
     }
     frames = {family: _within(frame, window) for family, frame in frames.items()}
     if events is not None:  # every event is kept (the exit, the faults), on the same clock

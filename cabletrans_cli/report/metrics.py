@@ -15,7 +15,7 @@ from itertools import combinations
 import numpy as np
 import pandas as pd
 
-from cabletrans_cli.report.frames import Run
+from cabletrans_cli.report.frames import VELOCITY, XYZ, Run
 
 # Allocated forces may sit this far outside a hyperplane and still count as on it: OSQP
 # stops at a tolerance of about 1e-7 N absolute plus relative, and firmware logs are float32.
@@ -99,6 +99,14 @@ METRICS: tuple[Metric, ...] = (
            "4 x max_motor_force: the most thrust the motors can give (smallest over the robots)."),
     Metric("saturation_pct", "motor saturation", "%", ".1f", "effort",
            "Share of command samples with a motor at 0 or at max_motor_force."),
+    Metric("view_position_error_mm", "own position estimate error", "mm", "sig", "sensing",
+           "Median over robots and samples of |estimated - true position| (runs with sensing)."),
+    Metric("view_payload_error_mm", "payload position error as seen", "mm", "sig", "sensing",
+           "Median |the payload position a robot has - the true one| (runs with sensing)."),
+    Metric("view_payload_velocity_error_mps", "payload velocity error as seen", "m/s", "sig", "sensing",
+           "Median |the payload velocity a robot's tracker has - the true one| (runs with sensing)."),
+    Metric("frame_age_ms", "frame age", "ms", ".1f", "sensing",
+           "Median time since the newest motion-capture frame a robot had was captured (runs with sensing)."),
     Metric("qp_solve_median_us", "QP solve median", "us", ".1f", "qp", "Median allocation solve time."),
     Metric("qp_solve_p99_us", "QP solve p99", "us", ".1f", "qp", "99th percentile of the solve time."),
     Metric("qp_solve_max_us", "QP solve max", "us", ".1f", "qp", "Longest solve."),
@@ -327,7 +335,7 @@ def run_metrics(run: Run, settle: float = DEFAULT_SETTLE) -> dict:
     m["duration_s"] = run.end_time
     failed = None
     for group in (lambda: _tracking(run, settle), lambda: _safety(run, settle), lambda: _constraints(run, settle),
-                  lambda: _effort(run), lambda: _qp(run)):
+                  lambda: _effort(run), lambda: _sensing(run), lambda: _qp(run)):
         try:
             m.update(group())
         except Exception as exc:  # noqa: BLE001 - a log no metric foresaw: its group is n/a, the report goes on
@@ -472,6 +480,30 @@ def _effort(run: Run) -> dict:
         return {**out, "saturation_pct": NotAvailable(NO_CONFIG)}
     saturated = sum(int(_saturated(run, r, g).sum()) for r, g in commands.items())
     out["saturation_pct"] = 100.0 * saturated / sum(len(g) for g in commands.values())
+    return out
+
+
+SENSING_KEYS = ("view_position_error_mm", "view_payload_error_mm", "view_payload_velocity_error_mps", "frame_age_ms")
+
+
+def _sensing(run: Run) -> dict:
+    """Each robot's view (what its controller got) against the truth at the same samples."""
+    views, states = run.frames.get("view"), run.frames.get("state")
+    if views is None or states is None:
+        return dict.fromkeys(SENSING_KEYS, NotAvailable("no sensing in this run"))
+    seen = views.merge(states, on=["t", "robot"], suffixes=("", "_true"))
+    own = np.linalg.norm(seen[list(XYZ)].to_numpy() - seen[[f"{c}_true" for c in XYZ]].to_numpy(), axis=1)
+    out = {"view_position_error_mm": 1000.0 * float(np.median(own)),
+           "frame_age_ms": 1000.0 * float(np.median(views["t"].to_numpy() + run.window[0] - views["frame_time"].to_numpy()))}
+    payload = run.frames.get("payload")
+    if payload is None or views["px"].isna().all():
+        reason = NotAvailable("no payload")
+        return {**out, "view_payload_error_mm": reason, "view_payload_velocity_error_mps": reason}
+    both = views.merge(payload, on="t", suffixes=("", "_payload"))
+    position = both[["px", "py", "pz"]].to_numpy() - both[[f"{c}_payload" for c in XYZ]].to_numpy()
+    velocity = both[["pvx", "pvy", "pvz"]].to_numpy() - both[[f"{c}_payload" for c in VELOCITY]].to_numpy()
+    out["view_payload_error_mm"] = 1000.0 * float(np.nanmedian(np.linalg.norm(position, axis=1)))
+    out["view_payload_velocity_error_mps"] = float(np.nanmedian(np.linalg.norm(velocity, axis=1)))
     return out
 
 

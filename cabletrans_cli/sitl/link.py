@@ -48,11 +48,18 @@ def is_streamed_in(pk: Packet) -> bool:
     Requests and their answers are never dropped (the radio retries them; UDP cannot)."""
     if pk.port in (crtp.COMMANDER, crtp.GENERIC_COMMANDER):
         return pk.channel == crtp.SETPOINT_CHANNEL
-    if pk.port == crtp.LOCALIZATION:
-        if pk.channel in (crtp.LOC_POSITION, crtp.LOC_POSITION_PACKED):
-            return True
-        return pk.channel == crtp.LOC_GENERIC and pk.data[:1] in (bytes([crtp.LOC_EXT_POSE]), bytes([crtp.LOC_EXT_POSE_PACKED]))
+    if is_position(pk):
+        return True
     return pk.port == crtp.LINK and pk.channel == crtp.LINK_ECHO
+
+
+def is_position(pk: Packet) -> bool:
+    """External positions and poses, its own or packed ones of the team and the payload."""
+    if pk.port != crtp.LOCALIZATION:
+        return False
+    if pk.channel in (crtp.LOC_POSITION, crtp.LOC_POSITION_PACKED):
+        return True
+    return pk.channel == crtp.LOC_GENERIC and pk.data[:1] in (bytes([crtp.LOC_EXT_POSE]), bytes([crtp.LOC_EXT_POSE_PACKED]))
 
 
 def is_streamed_out(pk: Packet) -> bool:

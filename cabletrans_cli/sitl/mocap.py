@@ -20,6 +20,7 @@ from __future__ import annotations
 import math
 import socket
 import time
+from collections import deque
 
 import orjson
 
@@ -31,8 +32,13 @@ MAX_DATAGRAM = 65507
 class MocapStream:
     """The server side: owned by the SITL loop, never blocks."""
 
-    def __init__(self, sock: socket.socket, robots: list[str], rate: float = RATE, mute=None, stop=None):
+    def __init__(self, sock: socket.socket, robots: list[str], rate: float = RATE, mute=None, stop=None,
+                 model=None):
+        """model: a sensing.MocapModel (the spec's `sensing`: noise, rounding, lost frames,
+        latency and radio delay); None: exact frames, sent at once."""
         self.sock = sock
+        self.model = model
+        self._coming: deque[tuple[float, bytes]] = deque()  # (when to send, frame), with a model
         self.mute = mute  # (robot name, seconds or None for ever, or 0 to unmute, t) -> error text or None
         self.stop = stop  # (robot name, t) -> error text or None
         self.robots = robots
@@ -103,7 +109,9 @@ class MocapStream:
             pass  # the client is gone; UDP cannot tell us more
 
     def tick(self, t: float, state) -> None:
-        """Send a frame if one is due (state: dynamics.State)."""
+        """Send a frame if one is due (state: dynamics.State), and the delayed ones whose time
+        has come."""
+        self._release(t)
         if t + 1e-9 < self.next_due:
             return
         self.next_due += self.period
@@ -112,18 +120,30 @@ class MocapStream:
         self.seq += 1
         if not self.clients or self.paused(t):
             return
+        positions = [r.position for r in state.robots] + ([state.payload.position] if state.payload is not None else [])
+        if self.model is not None:
+            positions = self.model.capture(positions)
+            if self.model.dropped():
+                return
         frame = {
             "type": "frame",
             "seq": self.seq,
             "t": t,
             "stamp": time.time(),
             "robots": {
-                name: {"position": r.position, "orientation": r.attitude}
-                for name, r in zip(self.robots, state.robots)
+                name: {"position": p, "orientation": r.attitude}
+                for name, p, r in zip(self.robots, positions, state.robots)
             },
-            "payload": None if state.payload is None else {"position": state.payload.position},
+            "payload": None if state.payload is None else {"position": positions[-1]},
         }
-        data = orjson.dumps(frame)
+        self._coming.append((t + (self.model.delay if self.model is not None else 0.0), orjson.dumps(frame)))
+        self._release(t)
+
+    def _release(self, t: float) -> None:
+        while self._coming and self._coming[0][0] <= t + 1e-9:
+            self._send(self._coming.popleft()[1])
+
+    def _send(self, data: bytes) -> None:
         for client in self.clients:
             try:
                 self.sock.sendto(data, client)

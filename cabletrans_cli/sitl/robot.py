@@ -26,7 +26,7 @@ from cabletrans_cli.sitl import crtp
 from cabletrans_cli.sitl.commander import Commander
 from cabletrans_cli.sitl.crtp import Packet
 from cabletrans_cli.sitl.glue import Glue
-from cabletrans_cli.sitl.link import Link, is_streamed_in, is_streamed_out
+from cabletrans_cli.sitl.link import Link, is_position, is_streamed_in, is_streamed_out
 from cabletrans_cli.sitl.localization import Localization
 from cabletrans_cli.sitl.logs import LogService
 from cabletrans_cli.sitl.onboard import Onboard
@@ -61,6 +61,7 @@ class VirtualCrazyflie:
         if release.payload_controller is not None:
             self.onboard.stock["ctrlPayload.controller"] = release.payload_controller
         self.link = Link(drop, rng or random.Random(0), self.counters, self.events)
+        self._position_loss = config.sensing.radio_loss if config.sensing is not None else 0.0
         self.supervisor = Supervisor(self.events)
         self.commander = Commander(self.counters, self.events)
         self.platform = Platform(self.supervisor, self.counters, release.name)
@@ -98,6 +99,9 @@ class VirtualCrazyflie:
             return []
         if is_streamed_in(packet) and self.link.loses():
             return []  # lost on the way: the robot never sees it
+        if self._position_loss and is_position(packet) and self.link.rng.random() < self._position_loss:
+            self.counters.dropped += 1
+            return []  # the spec's sensing: a position lost on the radio to this robot
         handler = self._handlers.get(packet.port)
         try:
             if handler is None:

@@ -25,6 +25,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
 
+import numpy as np
+
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import PhysicsModel, TeamConfig
 from cabletrans_cli.control.interface import TeamOutputs
@@ -39,6 +41,7 @@ from cabletrans_cli.monitors import (
     AllocationMonitor, CollisionMonitor, ContactMonitor, GroundMonitor, SlackMonitor, diverged,
 )
 from cabletrans_cli.outcome import Outcome
+from cabletrans_cli.sensing import MocapModel
 from cabletrans_cli.sitl.mocap import MocapStream
 from cabletrans_cli.sitl.release import Release
 from cabletrans_cli.sitl.robot import VirtualCrazyflie
@@ -187,7 +190,11 @@ class SitlServer:
                 self._selector.register(sock, selectors.EVENT_READ, robot)
             mocap_sock = self._bind(self.settings.mocap)
             self.sockets.append(mocap_sock)
-            self.mocap = MocapStream(mocap_sock, self.names, mute=self.mute, stop=self.emergency_stop)
+            model = None
+            sensing = self.config.sensing
+            if sensing is not None:  # the frames as the spec's motion capture and radio have them
+                model = MocapModel(sensing, np.random.default_rng(sensing.seed))
+            self.mocap = MocapStream(mocap_sock, self.names, mute=self.mute, stop=self.emergency_stop, model=model)
             self._selector.register(mocap_sock, selectors.EVENT_READ, self.mocap)
         except BaseException:
             self._close()

@@ -97,6 +97,11 @@ class ControllerConfig(Model):
     payload_acceleration: Annotated[
         Literal["reference", "zero", "estimated"], choice("reference", "zero", "estimated")
     ] = "reference"
+    # low-pass weights of the previous estimate: the payload velocity from each new payload
+    # position received (with sensing; always on board), the acceleration (estimated) from
+    # that velocity at each tick; 0: the bare difference quotient
+    payload_velocity_filter: Number(0.0, 0.999) = 0.9
+    payload_acceleration_filter: Number(0.0, 0.999) = 0.0
     gains: Gains = Gains()
     qp: QpConfig = QpConfig()
     # the firmware's own parameters by name (docs/firmware-interface.md) that no field above

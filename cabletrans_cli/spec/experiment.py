@@ -14,6 +14,7 @@ from cabletrans_cli.spec.fields import MAX_TIME, choice, Model, Number, Problem,
 from cabletrans_cli.spec.flight import FlightConfig
 from cabletrans_cli.spec.messages import path_part
 from cabletrans_cli.spec.reference import Reference
+from cabletrans_cli.spec.sensing import Sensing
 from cabletrans_cli.spec.world import Ground, Motors, Payload, Robot
 from cabletrans_cli.spec.yaml_flavour import Dumper
 
@@ -40,6 +41,8 @@ class Experiment(Model):
     controller: ControllerConfig = ControllerConfig()
     reference: Reference
     flight: Optional[FlightConfig] = None  # how `cabletrans fly` flies it
+    # what each robot knows (motion capture, radio, its estimator); None: the true state
+    sensing: Optional[Sensing] = None
 
     @field_validator("robots")
     @classmethod
@@ -90,6 +93,14 @@ class Experiment(Model):
             if self.payload is None and robot.cable is not None:
                 raise Problem("not allowed without a payload", f"robots[{i}].cable")
         self._starts_above_ground()
+        if self.sensing is not None:
+            every = self.control_rate / self.sensing.mocap.rate
+            if abs(every - round(every)) > 1e-9 * every or round(every) < 1:
+                raise Problem(
+                    f"must divide control_rate {show(self.control_rate)} Hz: frames are taken at control ticks "
+                    f"(got {show(self.sensing.mocap.rate)})",
+                    "sensing.mocap.rate",
+                )
         if self.flight is not None:
             bodies = self.flight.mocap.bodies
             for name in bodies.robots:

@@ -66,7 +66,7 @@ int ct_fast_forward(const ct_mujoco *s, ct_ff *f, int ticks, int nstep, const in
     }
     memcpy(f->saved, f->states, (size_t)n * sizeof *f->states);
     ct_team_update(n, f->params, f->states, f->inputs, f->outputs, k, row,
-                   s->cables ? row + 13 * n : 0, references + j * n * CT_TEAM_REFERENCE, f->out);
+                   s->cables ? row + 13 * n : 0, 0, 0, references + j * n * CT_TEAM_REFERENCE, f->out);
     if (fell_back(s, f, k)) {
       memcpy(f->states, f->saved, (size_t)n * sizeof *f->states); /* undone: the simulator runs it */
       *stop = CT_FF_BEFORE;

@@ -24,7 +24,8 @@ static void put3(double *x, ct_vec3 v) {
 
 void ct_team_update(int n, const ct_params *params, ct_state *states, ct_input *inputs,
                     ct_output *outputs, const int *kinds, const double *robots,
-                    const double *payload, const double *references, double *out) {
+                    const double *payload, int payload_stride, const double *team,
+                    const double *references, double *out) {
   const int stride = CT_TEAM_OUTPUT + 3 * n;
   for (int i = 0; i < n; i++) {
     if (kinds[i] == CT_TEAM_OFF) continue;
@@ -39,10 +40,11 @@ void ct_team_update(int n, const ct_params *params, ct_state *states, ct_input *
     in->attitude.w = (float)r[9];
     in->body_rate = vec3_at(r + 10);
     if (payload) {
-      in->payload_position = vec3_at(payload);
-      in->payload_velocity = vec3_at(payload + 3);
+      in->payload_position = vec3_at(payload + i * payload_stride);
+      in->payload_velocity = vec3_at(payload + i * payload_stride + 3);
     }
-    for (int k = 0; k < n; k++) in->team_positions[k] = vec3_at(robots + k * CT_TEAM_STATE);
+    for (int k = 0; k < n; k++)
+      in->team_positions[k] = team ? vec3_at(team + 3 * (n * i + k)) : vec3_at(robots + k * CT_TEAM_STATE);
     const double *ref = references + i * CT_TEAM_REFERENCE;
     in->command = CT_COMMAND_TRACK;
     in->ref_position = vec3_at(ref);

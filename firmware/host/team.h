@@ -24,13 +24,16 @@ enum ct_team_kind { CT_TEAM_OFF = 0, CT_TEAM_SINGLE = 1, CT_TEAM_PAYLOAD = 2 };
    (else 0), then mu[team_size][3] */
 #define CT_TEAM_OUTPUT 20
 
-/* For each robot i of n with kind[i] != CT_TEAM_OFF: its ct_input from robots[i], payload (may
-   be NULL without one), every robot's position and references[i] (command TRACK), then its
-   kind's update; out[i * (CT_TEAM_OUTPUT + 3 n) ...] receives its output. Robots that are off
-   are skipped: their outputs are left as they are. */
+/* For each robot i of n with kind[i] != CT_TEAM_OFF: its ct_input from robots[i], the payload
+   at payload + i * payload_stride (stride 0: the same for every robot; payload NULL without
+   one), the team's positions (team + 3 n i, every robot's; team NULL: each robot's own from
+   robots) and references[i] (command TRACK), then its kind's update;
+   out[i * (CT_TEAM_OUTPUT + 3 n) ...] receives its output. Robots that are off are skipped:
+   their outputs are left as they are. */
 void ct_team_update(int n, const ct_params *params, ct_state *states, ct_input *inputs,
                     ct_output *outputs, const int *kinds, const double *robots,
-                    const double *payload, const double *references, double *out);
+                    const double *payload, int payload_stride, const double *team,
+                    const double *references, double *out);
 
 #ifdef __cplusplus
 }

@@ -66,6 +66,7 @@ typedef struct {
   ct_vec3 kq, kw;            /* cable gains: 1/s^2, 1/s */
   int acceleration;          /* enum ct_acceleration */
   float payload_velocity_alpha; /* ct_track_update's low-pass weight of the previous velocity */
+  float payload_acceleration_alpha; /* estimated acceleration's low-pass weight of the previous estimate */
   int allocation;            /* enum ct_allocation */
 
   /* QP allocation */
@@ -158,6 +159,7 @@ typedef struct {
   ct_vec3 integral;
   ct_vec3 last_payload_velocity;
   int have_last_payload_velocity;
+  ct_vec3 payload_acceleration; /* m/s^2, the estimate (acceleration estimated) */
   ct_vec3 last_mu[CT_MAX_ROBOTS];
   int have_last_mu;
   ct_qp_warm warm;

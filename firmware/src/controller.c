@@ -190,7 +190,10 @@ static ct_vec3 acceleration_minus_gravity(const ct_params *p, ct_state *s, const
   s->last_payload_velocity = in->payload_velocity;
   s->have_last_payload_velocity = 1;
   if (!had) return up;
-  return vadd(vscale(1.0f / p->dt, vsub(in->payload_velocity, last)), up);
+  const float a = p->payload_acceleration_alpha;
+  ct_vec3 difference = vscale(1.0f / p->dt, vsub(in->payload_velocity, last));
+  s->payload_acceleration = vadd(vscale(a, s->payload_acceleration), vscale(1.0f - a, difference));
+  return vadd(s->payload_acceleration, up);
 }
 
 /* u = u_par + u_perp from the measured cable state and the desired cable force */
