@@ -1,22 +1,22 @@
 """Steady stretches of a run in one C call (firmware/host/fast_forward.h).
 
-With the firmware's controllers on the hybrid physics every part of a control tick is C: the
-team's controllers (ct_team_update) and the physics' step (ct_mujoco_step). Between two ticks
-the simulator must see in Python (a look of the flight procedure, a log sample, a scene), a
-`FastForward` hands the ticks to ct_fast_forward, which runs them one after the other exactly as
-the tick-by-tick loop does, and stops at the first tick where anything would happen: robots
-coming closer than the collision distance or moving apart again, an allocation that falls back, a cable going slack or taut,
-a contact starting or ending, a divergence. That tick is then the loop's again, so events, logs
-and results are those of the loop. Used only where a run has no ground monitor (whose impact
-speeds need every step's velocities) and no sensing (whose views are drawn tick by tick): a
-flight, or an airborne start without a ground.
+With the firmware's controllers every part of a control tick is C: the team's controllers
+(ct_team_update) and the physics' step (the hybrid physics' ct_mujoco_step, the taut model's
+ct_taut_step). Between two ticks the simulator must see in Python (a look of the flight
+procedure, a log sample, a scene), a `FastForward` hands the ticks to ct_fast_forward, which
+runs them one after the other exactly as the tick-by-tick loop does, and stops at the first
+tick where anything would happen: robots coming closer than the collision distance or moving
+apart again, an allocation that falls back, a cable going slack or taut, a contact starting or
+ending, a divergence. That tick is then the loop's again, so events, logs and results are those
+of the loop. Used only where a run has no ground monitor (whose checks need every step's
+state) and no sensing (whose views are drawn tick by tick).
 """
 
 from __future__ import annotations
 
 import math
 
-from cabletrans_cli.config import Implementation, PhysicsModel, TeamConfig
+from cabletrans_cli.config import Implementation, TeamConfig
 from cabletrans_cli.firmware.native import ffi, lib
 from cabletrans_cli.physics.state import DIVERGED
 
@@ -25,7 +25,8 @@ _NONE = (math.nan, math.nan, math.nan)  # a tick without a tracked reference
 
 class FastForward:
     def __init__(self, config: TeamConfig, team, physics):
-        """team: a firmware.team.FirmwareTeam; physics: a physics.hybrid.HybridTeam."""
+        """team: a firmware.team.FirmwareTeam; physics: a backend with its C side (`core`,
+        `row`, `read_after`): physics.hybrid.HybridTeam or physics.taut_native.NativeTeam."""
         n = len(config.robots)
         self.team, self.physics = team, physics
         self.n, self.dt, self.substeps = n, config.physics_step, config.control_substeps
@@ -46,8 +47,8 @@ class FastForward:
         self._resume = 0  # the first tick worth trying again after one that was not steady
 
     @staticmethod
-    def applies(config: TeamConfig, ground_monitor) -> bool:
-        return (config.physics is PhysicsModel.hybrid and config.controller.implementation is Implementation.firmware
+    def applies(config: TeamConfig, physics, ground_monitor) -> bool:
+        return (config.controller.implementation is Implementation.firmware and hasattr(physics, "core")
                 and ground_monitor is None and config.sensing is None)
 
     def run(self, tick: int, state, director, quiet: int, tracking: list[float], collisions):
@@ -83,7 +84,7 @@ class FastForward:
         for k, contact in enumerate(contacts):
             self._touching[k] = contact is not None
             self._closest[k] = contact.distance if contact is not None else math.inf
-        ran = lib.ct_fast_forward(self.physics.native, f, len(times), self.substeps, self._kinds,
+        ran = lib.ct_fast_forward(self.physics.core, f, len(times), self.substeps, self._kinds,
                                   self._references, self._tracked, self.physics.row, self._stop)
         tracking[:] = [f.sq_error, f.error_samples, f.last_error]
         collisions.min_distance = f.min_distance
@@ -95,7 +96,7 @@ class FastForward:
             self._resume = tick + ran + 1  # the loop runs that one
         if not ran:
             return 0, None, None, False
-        state, forces = self.physics.read()
+        state, forces = self.physics.read_after(ran * self.substeps)
         return ran, state, forces, self._stop[0] == lib.CT_FF_AFTER
 
     def _reserve(self, ticks: int) -> None:

@@ -162,7 +162,7 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
     tracking = [0.0, 0, math.nan]  # the tracking error: sum of squares (m^2), samples, last (m)
     status, message = Outcome.completed, ""
     forces = None
-    fast = FastForward(config, director.team, physics) if FastForward.applies(config, ground) else None
+    fast = FastForward(config, director.team, physics) if FastForward.applies(config, physics, ground) else None
 
     wall_start = time.perf_counter()
     with LogWriter(log_path, config=config, mode="sim") as log:

@@ -48,7 +48,8 @@ def stops(then_exit: bool = False):
     finally:
         _open -= 1
         stopped = _stopped
-        if _open == 0:
-            _stopped = False
+        # the handlers first: a stop arriving while the flag is reset must find them in place
         for sig, handler in previous.items():
             signal.signal(sig, signal.SIG_IGN if then_exit and stopped else handler)
+        if _open == 0:
+            _stopped = False

@@ -536,7 +536,7 @@ def test_sigterm_finishes_the_log_like_ctrl_c(tmp_path):
 
 
 def test_a_run_that_crashes_says_so_in_its_log(tmp_path, monkeypatch):
-    from cabletrans_cli.physics.taut import Team
+    from cabletrans_cli.physics.taut_native import NativeTeam as Team
     from cabletrans_cli.sim import simulate
 
     original = Team.step

@@ -1,4 +1,4 @@
-"""Steady stretches of a firmware run on the hybrid physics go to one C call
+"""Steady stretches of a firmware run go to one C call
 (cabletrans_cli.fast_forward): the logs, events and results must be those of the tick-by-tick
 loop, through collisions, contacts, slack cables and allocations that fall back. And the
 hybrid physics' C read-back (tensions and contacts from the model's sensors) must say what
@@ -49,7 +49,7 @@ def run_both(data: dict, tmp_path: Path, monkeypatch):
 
     monkeypatch.setattr(FastForward, "run", counted)
     fast = sim.simulate(config, tmp_path / "fast.mcap")
-    monkeypatch.setattr(FastForward, "applies", staticmethod(lambda config, ground: False))
+    monkeypatch.setattr(FastForward, "applies", staticmethod(lambda config, physics, ground: False))
     plain = sim.simulate(config, tmp_path / "plain.mcap")
     return fast, read_log(tmp_path / "fast.mcap"), plain, read_log(tmp_path / "plain.mcap"), sum(ran)
 
@@ -63,15 +63,17 @@ def assert_same_logs(a, b):
             assert ta == tb and without_timing(topic, xa) == without_timing(topic, xb), (topic, ta)
 
 
-@pytest.mark.parametrize("name", ["paper_flight_qp.yaml", "paper_flight_baseline.yaml"])
-def test_fast_forward_leaves_the_seed_flight_as_the_loop_flies_it(name, tmp_path, monkeypatch):
+@pytest.mark.parametrize("name", ["paper_flight_qp.yaml", "paper_flight_baseline.yaml",
+                                  "paper_hover_qp.yaml", "paper_hover_baseline.yaml"])
+def test_fast_forward_leaves_the_seed_runs_as_the_loop_runs_them(name, tmp_path, monkeypatch):
+    """The seed flights on the hybrid physics and the seed hovers on the taut model in C."""
     fast, fast_log, plain, plain_log, forwarded = run_both(flight(name), tmp_path, monkeypatch)
     ticks = round(plain.sim_time * 500)
     assert forwarded > 0.6 * ticks  # most of the flight is steady: all ticks but looks and samples
     assert fast.status == plain.status and fast.sim_time == plain.sim_time
     assert fast.rms_error == plain.rms_error and fast.min_distance == plain.min_distance
     assert [(c.time, c.pair, c.distance) for c in fast.collisions] == [(c.time, c.pair, c.distance) for c in plain.collisions]
-    if name == "paper_flight_baseline.yaml":
+    if "baseline" in name:
         assert plain.collisions  # its robots meet: the fast path went through a collision
     assert_same_logs(fast_log, plain_log)
 
@@ -114,7 +116,7 @@ def test_sensed_tensions_and_contacts_are_mujocos_own(tmp_path, monkeypatch):
         return state, forces
 
     monkeypatch.setattr(HybridTeam, "read", checking)
-    monkeypatch.setattr(FastForward, "applies", staticmethod(lambda config, ground: False))
+    monkeypatch.setattr(FastForward, "applies", staticmethod(lambda config, physics, ground: False))
     sim.simulate(config_of(flight("paper_flight_baseline.yaml")), tmp_path / "a.mcap")
     assert checked["steps"] > 10_000 and checked["taut"] > 5_000
     assert {("cf1", "ground"), ("ground", "payload"), ("cf1", "cf2")} <= checked["contacts"]

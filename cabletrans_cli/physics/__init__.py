@@ -3,7 +3,8 @@
     physics, state = make_physics(config)
     state, forces = physics.step(state, motor_commands, dt, substeps)
 
-- `taut`: the exact reduced model of taut cables (the seed's; rigid rods, no contact);
+- `taut`: the exact reduced model of taut cables (the seed's; rigid rods, no contact), stepped
+  in C (`taut_native`) with the equations of `taut.py`, the readable reference;
 - `hybrid`: MuJoCo: free bodies, cables that go slack, ground contact, collisions.
 Both take the motors' commands through `motors` (limits and lag) and hand back a `State` and
 the `Forces` one step applied.
@@ -22,7 +23,9 @@ def make_physics(config: TeamConfig):
         from cabletrans_cli.physics.hybrid import HybridTeam
 
         return HybridTeam.from_config(config)
-    return Team.from_config(config)
+    from cabletrans_cli.physics.taut_native import NativeTeam
+
+    return NativeTeam.from_config(config)
 
 
 __all__ = ["Forces", "State", "Team", "is_finite", "make_physics"]

@@ -78,6 +78,9 @@ class HybridTeam:
         self._tensions_row = self.native.state_size + 8 * n
         self._contacts_row = self._tensions_row + self.native.cables
         self.row = ffi.new("double[]", self._row_length)
+        self.core = ffi.new("ct_physics *", {  # the fast path's view of it (fast_forward)
+            "n": n, "state_size": self.native.state_size, "cables": self.native.cables, "pairs": len(self._pairs),
+            "step": ffi.addressof(lib, "ct_mujoco_physics_step"), "model": self.native})
 
     def _native_step(self, n: int):
         """The C side of a step (firmware/host/mujoco_step.h): MuJoCo's arrays and every robot's
@@ -169,9 +172,14 @@ class HybridTeam:
 
     # -- reading the simulation -----------------------------------------------------------
 
+    def read_after(self, steps: int) -> tuple[State, Forces]:
+        """The state and forces after `steps` physics steps taken in C from outside
+        (fast_forward): MuJoCo keeps its own clock."""
+        return self.read()
+
     def read(self) -> tuple[State, Forces]:
-        """The state and the last step's forces, from the row the C side filled (by a step,
-        or by steps taken in C from outside: fast_forward); the state is the one to step from."""
+        """The state and the last step's forces, from the row the C side filled; the state
+        is the one to step from."""
         x = ffi.unpack(self.row, self._row_length)  # plain floats: small vectors are faster so
         robots = tuple([
             RobotState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]),

@@ -9,18 +9,24 @@ import math
 
 from rich.table import Table
 
-from cabletrans_cli.report.metrics import METRICS, ROBOT_COLUMNS, Metric, NotAvailable, bad, format_value
+from cabletrans_cli.report.metrics import METRICS, ROBOT_COLUMNS, Metric, NotAvailable, available, bad, format_value
 
 
 def _unit(metric: Metric) -> str:
     return f" ({metric.unit})" if metric.unit else ""
 
 
+OPTIONAL_GROUPS = ("sensing",)  # shown only when a run has them (a spec's sensing section)
+
+
 def comparison_rows(report) -> list[tuple[Metric, list[str], list[bool]]]:
-    """(metric, formatted value per run, warning flag per run), one row per metric."""
+    """(metric, formatted value per run, warning flag per run), one row per metric; a group of
+    OPTIONAL_GROUPS that no run has is left out."""
     rows = []
     for metric in METRICS:
         values = [m[metric.key] for m in report.metrics]
+        if metric.group in OPTIONAL_GROUPS and not any(available(v) for v in values):
+            continue
         cells = [format_value(metric, v) for v in values]
         flags = [bad(metric.key, v, run) for v, run in zip(values, report.runs)]
         rows.append((metric, cells, flags))

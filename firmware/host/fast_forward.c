@@ -6,7 +6,7 @@
 
 /* a pair of robots comes closer than the collision distance or moves apart again (and the
    closest approaches so far updated) */
-static int collision_changes(const ct_mujoco *s, ct_ff *f, const double *row) {
+static int collision_changes(const ct_physics *s, ct_ff *f, const double *row) {
   int change = 0;
   for (int i = 0, pair = 0; i < s->n; i++)
     for (int j = i + 1; j < s->n; j++, pair++) {
@@ -21,7 +21,7 @@ static int collision_changes(const ct_mujoco *s, ct_ff *f, const double *row) {
 }
 
 /* an allocation that could not use its QP's answer (AllocationMonitor's qp_failure) */
-static int fell_back(const ct_mujoco *s, const ct_ff *f, const int *kinds) {
+static int fell_back(const ct_physics *s, const ct_ff *f, const int *kinds) {
   const int stride = CT_TEAM_OUTPUT + 3 * s->n;
   for (int i = 0; i < s->n; i++) {
     const double *x = f->out + i * stride;
@@ -33,7 +33,7 @@ static int fell_back(const ct_mujoco *s, const ct_ff *f, const int *kinds) {
 
 /* the step changed what the monitors watch: a cable slack or taut, a contact, a divergence;
    before: the row's tensions and contacts before the step */
-static int changed(const ct_mujoco *s, const ct_ff *f, const double *before, const double *after) {
+static int changed(const ct_physics *s, const ct_ff *f, const double *before, const double *after) {
   const double *now = after + s->state_size + 8 * s->n;
   for (int i = 0; i < s->cables; i++)
     if ((before[i] <= 0.0) != (now[i] <= 0.0)) return 1;
@@ -47,7 +47,7 @@ static int changed(const ct_mujoco *s, const ct_ff *f, const double *before, con
   return 0;
 }
 
-int ct_fast_forward(const ct_mujoco *s, ct_ff *f, int ticks, int nstep, const int *kinds,
+int ct_fast_forward(const ct_physics *s, ct_ff *f, int ticks, int nstep, const int *kinds,
                     const double *references, const double *tracked_references, double *row,
                     int *stop) {
   const int n = s->n, stride = CT_TEAM_OUTPUT + 3 * n;
@@ -85,7 +85,7 @@ int ct_fast_forward(const ct_mujoco *s, ct_ff *f, int ticks, int nstep, const in
       for (int m = 0; m < 4; m++)
         f->commands[4 * i + m] = k[i] == CT_TEAM_OFF ? 0.0 : f->out[i * stride + 4 + m];
     memcpy(before, row + watched, (size_t)flags * sizeof *row);
-    ct_mujoco_step(s, f->commands, nstep, row);
+    s->step(s->model, f->commands, nstep, row);
     if (changed(s, f, before, row)) {
       *stop = CT_FF_AFTER;
       return j + 1;
@@ -93,4 +93,12 @@ int ct_fast_forward(const ct_mujoco *s, ct_ff *f, int ticks, int nstep, const in
   }
   *stop = CT_FF_DONE;
   return ticks;
+}
+
+void ct_mujoco_physics_step(const void *model, const double *motor_forces, int nstep, double *row) {
+  ct_mujoco_step((const ct_mujoco *)model, motor_forces, nstep, row);
+}
+
+void ct_taut_physics_step(const void *model, const double *motor_forces, int nstep, double *row) {
+  ct_taut_step((const ct_taut *)model, motor_forces, nstep, row);
 }

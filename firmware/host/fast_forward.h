@@ -1,21 +1,42 @@
 /*
  * Steady control ticks of a firmware team on the hybrid physics, all in C: while nothing
  * happens that the simulator would act on or report (no robots coming closer than the collision
- * distance or moving apart again, every allocation solved, no cable going slack or taut, no contact starting or
- * ending, no divergence), the simulator hands whole stretches of ticks to one call instead of
- * going through Python at each. Each tick is exactly what the simulator's loop does:
- * ct_team_update on the state MuJoCo holds, then ct_mujoco_step with the motor forces. Host
- * only, never in the Crazyflie build.
+ * distance or moving apart again, every allocation solved, no cable going slack or taut, no
+ * contact starting or ending, no divergence), the simulator hands whole stretches of ticks to
+ * one call instead of going through Python at each. Each tick is exactly what the simulator's
+ * loop does: ct_team_update on the state the physics holds, then the physics' step with the
+ * motor forces, for either physics in C (MuJoCo's, ct_mujoco_step; the taut cables',
+ * ct_taut_step). Host only, never in the Crazyflie build.
  */
 #ifndef CABLETRANS_FAST_FORWARD_H
 #define CABLETRANS_FAST_FORWARD_H
 
 #include "mujoco_step.h"
+#include "taut_step.h"
 #include "team.h"
 
 #ifdef __cplusplus
 extern "C" {
 #endif
+
+/* A physics in C as the fast path sees it: its row holds each robot's state (13 values, its
+   position first) at 13 i, the payload's at 13 n, then after state_size values per robot 8
+   (the last step's wrench and motor forces), each cable's tension and each watched pair's
+   contact count. */
+typedef void (*ct_physics_step)(const void *model, const double *motor_forces, int nstep, double *row);
+
+typedef struct {
+  int n;              /* robots */
+  int state_size;
+  int cables;         /* tensions after the forces (n with a payload, else 0) */
+  int pairs;          /* contact counts after the tensions */
+  ct_physics_step step;
+  const void *model;  /* what step is given: a ct_mujoco or a ct_taut */
+} ct_physics;
+
+/* the two physics' steps in that form */
+void ct_mujoco_physics_step(const void *model, const double *motor_forces, int nstep, double *row);
+void ct_taut_physics_step(const void *model, const double *motor_forces, int nstep, double *row);
 
 /* what stopped a stretch of ticks */
 enum ct_ff_stop {
@@ -46,11 +67,11 @@ typedef struct {
   double min_distance;  /* m: closest approach of any pair */
 } ct_ff;
 
-/* Up to `ticks` ticks from the state in row (as ct_mujoco_step leaves it): tick j runs robot
+/* Up to `ticks` ticks from the state in row (as the physics' step leaves it): tick j runs robot
    i's kinds[j n + i] on references[(j n + i) CT_TEAM_REFERENCE ...], with the tracked
    reference position at tracked_references[3 j ...] (NaN: none). Returns the ticks that ran
    (their steps taken); *stop says why it ended (enum ct_ff_stop). */
-int ct_fast_forward(const ct_mujoco *s, ct_ff *f, int ticks, int nstep, const int *kinds,
+int ct_fast_forward(const ct_physics *s, ct_ff *f, int ticks, int nstep, const int *kinds,
                     const double *references, const double *tracked_references, double *row,
                     int *stop);
 
