@@ -225,3 +225,12 @@ def test_the_report_shows_each_robot_s_estimation_errors(tmp_path):
     assert 15.0 <= seen["frame_age_ms"] <= 25.0
     assert isinstance(truth["view_position_error_mm"], NotAvailable)
     assert truth["error_rms_cm"] < seen["error_rms_cm"]  # and its effect: the truth tracks better
+    # the tables show the sensing rows beside a run that has them, and leave them out without
+    from cabletrans_cli.report import analyse
+    from cabletrans_cli.report.tables import comparison_rows
+
+    def groups(paths):
+        return {metric.group for metric, _, _ in comparison_rows(analyse(paths))}
+
+    assert "sensing" in groups([tmp_path / "seen.mcap", tmp_path / "truth.mcap"])
+    assert "sensing" not in groups([tmp_path / "truth.mcap"])
