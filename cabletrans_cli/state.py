@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from typing import NamedTuple
+from typing import NamedTuple, Sequence
 
 from cabletrans_cli.vec3 import Quat, Vec
 
@@ -17,3 +17,26 @@ class RobotState(NamedTuple):
 class PayloadState(NamedTuple):
     position: Vec  # m
     velocity: Vec  # m/s
+
+
+# The flat layout the C code takes and gives (firmware/host/): 13 values per robot (position,
+# velocity, attitude, body rate), then the payload's 6 (position, velocity).
+
+
+def robot_values(robots: Sequence[RobotState]) -> list[float]:
+    """The robots' states as flat values, 13 per robot."""
+    return [c for r in robots for c in (*r.position, *r.velocity, *r.attitude, *r.body_rate)]
+
+
+def robots_from_values(x: Sequence[float], n: int) -> tuple[RobotState, ...]:
+    """n robots' states from flat values, 13 per robot from x[0]."""
+    return tuple([
+        RobotState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]),
+                   (x[k + 6], x[k + 7], x[k + 8], x[k + 9]), (x[k + 10], x[k + 11], x[k + 12]))
+        for k in range(0, 13 * n, 13)
+    ])
+
+
+def payload_from_values(x: Sequence[float], k: int) -> PayloadState:
+    """The payload's state from flat values, 6 from x[k]."""
+    return PayloadState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]))

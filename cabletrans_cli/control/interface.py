@@ -95,7 +95,6 @@ class TeamOutputs(Sequence[ControlOutput]):
                 if o.allocation is not None and o.allocation.status != SOLVED]
 
 
-
 # what an allocation falls back to when its QP is not solved (Python and C alike)
 LAST_FEASIBLE = "last feasible"
 MIN_NORM = "min_norm"

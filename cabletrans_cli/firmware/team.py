@@ -18,7 +18,7 @@ from cabletrans_cli.control.trajectory import Reference
 from cabletrans_cli.firmware.native import allocation_status, ffi, lib
 from cabletrans_cli.firmware.params import parameters
 from cabletrans_cli.model import MotorForces
-from cabletrans_cli.state import PayloadState
+from cabletrans_cli.state import PayloadState, robot_values
 
 _KINDS = {Kind.off: lib.CT_TEAM_OFF, Kind.single: lib.CT_TEAM_SINGLE, Kind.payload: lib.CT_TEAM_PAYLOAD}
 _STATE, _REFERENCE, _OUTPUT = lib.CT_TEAM_STATE, lib.CT_TEAM_REFERENCE, lib.CT_TEAM_OUTPUT
@@ -66,7 +66,7 @@ class FirmwareTeam:
         views: what each robot knows (sensing.View); None: the true state."""
         n = self.n
         robots = state.robots if views is None else [view.robot for view in views]
-        self._robots[0 : n * _STATE] = [c for r in robots for c in (*r.position, *r.velocity, *r.attitude, *r.body_rate)]
+        self._robots[0 : n * _STATE] = robot_values(robots)
         payload, stride, team = self._payload, 0, ffi.NULL
         if views is not None:
             payload, stride, team = self._measured(views), 6, self._team

@@ -33,7 +33,7 @@ from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.firmware.native import ffi, lib
 from cabletrans_cli.model import CONTACT_HALF_SIZE, MotorForces, RobotModel
 from cabletrans_cli.physics.state import Forces, State
-from cabletrans_cli.state import PayloadState, RobotState
+from cabletrans_cli.state import payload_from_values, robots_from_values
 from cabletrans_cli.vec3 import Vec
 
 GROUND = "ground"
@@ -71,9 +71,7 @@ class HybridTeam:
         self.native, self._keep = self._native_step(n)
         self._commands = ffi.new("double[]", 4 * n)
         self._row_length = self.native.state_size + 8 * n + self.native.cables + len(self._pairs)  # CT_MUJOCO_ROW
-        # where the row holds each robot's state, the payload's, each robot's forces, the tensions, the contacts
-        self._robot_rows = range(0, 13 * n, 13)
-        self._payload_row = 13 * n
+        # where the row holds each robot's forces, the tensions, the contacts (after the state)
         self._force_rows = range(self.native.state_size, self.native.state_size + 8 * n, 8)
         self._tensions_row = self.native.state_size + 8 * n
         self._contacts_row = self._tensions_row + self.native.cables
@@ -181,15 +179,9 @@ class HybridTeam:
         """The state and the last step's forces, from the row the C side filled; the state
         is the one to step from."""
         x = ffi.unpack(self.row, self._row_length)  # plain floats: small vectors are faster so
-        robots = tuple([
-            RobotState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]),
-                       (x[k + 6], x[k + 7], x[k + 8], x[k + 9]), (x[k + 10], x[k + 11], x[k + 12]))
-            for k in self._robot_rows
-        ])
-        payload = None
-        if self.has_payload:
-            k = self._payload_row
-            payload = PayloadState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]))
+        n = len(self.names)
+        robots = robots_from_values(x, n)
+        payload = payload_from_values(x, 13 * n) if self.has_payload else None
         k, end = self.native.state_size, self._tensions_row
         produced = tuple([(x[j + 4], x[j + 5], x[j + 6], x[j + 7]) for j in self._force_rows])
         forces = Forces(

@@ -14,7 +14,7 @@ from cabletrans_cli.firmware.native import ffi, lib
 from cabletrans_cli.model import MotorForces
 from cabletrans_cli.physics.state import Forces, State
 from cabletrans_cli.physics.taut import Team
-from cabletrans_cli.state import PayloadState, RobotState
+from cabletrans_cli.state import payload_from_values, robot_values, robots_from_values
 
 
 class NativeTeam:
@@ -87,17 +87,13 @@ class NativeTeam:
         """The state at time t (s) and the last step's forces, from the row."""
         x = ffi.unpack(self.row, self._row_length)
         n = self.n
-        robots = tuple([
-            RobotState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]),
-                       (x[k + 6], x[k + 7], x[k + 8], x[k + 9]), (x[k + 10], x[k + 11], x[k + 12]))
-            for k in range(0, 13 * n, 13)
-        ])
+        robots = robots_from_values(x, n)
         k = 13 * n
         payload = directions = rates = None
         tensions, a0 = (), None
         f = self._state_size
         if self.has_payload:
-            payload = PayloadState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]))
+            payload = payload_from_values(x, k)
             cables = range(k + 6, k + 6 + 6 * n, 6)
             directions = tuple([(x[j], x[j + 1], x[j + 2]) for j in cables])
             rates = tuple([(x[j + 3], x[j + 4], x[j + 5]) for j in cables])
@@ -117,7 +113,7 @@ class NativeTeam:
     def _load(self, state: State) -> None:
         """Write a state into the row (a run's first, or one the caller made)."""
         n = self.n
-        values = [c for r in state.robots for c in (*r.position, *r.velocity, *r.attitude, *r.body_rate)]
+        values = robot_values(state.robots)
         if self.has_payload:
             values += [*state.payload.position, *state.payload.velocity]
             values += [c for q, w in zip(state.cable_directions, state.cable_rates) for c in (*q, *w)]
