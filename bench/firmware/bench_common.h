@@ -1,7 +1,7 @@
 /*
- * Shared by the benchmark drivers (bench/bench_firmware.py builds and runs them): the clock,
- * a repeatable random sequence, order statistics, the seed example's force sequence and the
- * command line. Driver code only, never linked into the firmware.
+ * Shared by the host benchmark drivers (bench/bench_firmware.py builds and runs them): the
+ * clock, order statistics, the record files and the command line (the random numbers and the
+ * seed example's forces are in bench_random.h). Driver code only, never linked into the firmware.
  *
  * The drivers run in one of two modes: "time" (a clock read and a constraint check around
  * every call, outside the timed span) or "count" (neither, for callgrind: the per-call
@@ -17,23 +17,12 @@
 #include <string.h>
 #include <time.h>
 
+#include "bench_random.h"
+
 static inline int64_t now_ns(void) {
   struct timespec t;
   clock_gettime(CLOCK_MONOTONIC, &t);
   return (int64_t)t.tv_sec * 1000000000 + t.tv_nsec;
-}
-
-/* xorshift64*: the same sequence on every machine and libc, unlike rand() */
-static uint64_t rng_state = 0x9E3779B97F4A7C15ull;
-static inline double uniform01(void) {
-  rng_state ^= rng_state >> 12;
-  rng_state ^= rng_state << 25;
-  rng_state ^= rng_state >> 27;
-  return (double)((rng_state * 0x2545F4914F6CDD1Dull) >> 11) * (1.0 / 9007199254740992.0);
-}
-static inline double normal01(void) { /* Box-Muller */
-  double u = uniform01(), w = uniform01();
-  return sqrt(-2.0 * log(1.0 - u)) * cos(6.283185307179586 * w);
 }
 
 static inline int compare_i64(const void *a, const void *b) {
@@ -59,21 +48,6 @@ static inline double timer_overhead_ns(void) {
     d[k] = now_ns() - t0;
   }
   return quantile(d, PAIRS, 0.5);
-}
-
-/*
- * The seed example's payload force with a drifting perturbation, as consecutive control ticks
- * see it: per axis a mean-reverting random walk x <- (1 - r) x + N(0, (s W)^2), s = 2 % of the
- * weight W per tick, r = 0.05 (stationary spread about 6 % of W), like bench/bench_qp.py.
- * forces holds 3 floats per solve.
- */
-static inline void seed_forces(float *forces, int count, const double base[3], double weight) {
-  double x[3] = {0.0, 0.0, 0.0};
-  for (int k = 0; k < count; k++)
-    for (int a = 0; a < 3; a++) {
-      x[a] = 0.95 * x[a] + normal01() * 0.02 * weight;
-      forces[3 * k + a] = (float)(base[a] + x[a]);
-    }
 }
 
 /* Reads the whole file at path: its size must be a whole number of records; who names the

@@ -150,8 +150,14 @@ typedef struct {
   ct_vec3 previous[CT_MAX_ROBOTS];
   float tolerance;
   int max_iterations;
-  /* solver workspace: the Cholesky factor of the active rows' Gram matrix */
+  /* solver workspace: the Cholesky factor of the active rows' Gram matrix, kept between
+     solves with what it depends on (the robots and normals of the cache_count rows it factors,
+     the team size; cache_count -1: nothing kept), so a warm start on the same rows reuses it */
   float chol[CT_QP_MAX_ACTIVE * CT_QP_MAX_ACTIVE];
+  int cache_count;
+  int cache_team;
+  int cache_robot[CT_QP_MAX_ACTIVE];
+  ct_vec3 cache_normal[CT_QP_MAX_ACTIVE];
 } ct_qp;
 
 /* Controller memory between ticks (one per robot; no state is shared between robots). */
