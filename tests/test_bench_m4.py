@@ -34,7 +34,9 @@ def test_m4_benchmark_counts_the_seed_qp_and_recorded_ticks(tmp_path, monkeypatc
     # the warm start (active set and factor kept) costs less than starting cold
     assert seed["warm"]["mean"] < seed["cold"]["mean"]
     for r in result["ticks"]:
-        assert r["driver"]["solved"] == r["calls"] == 100 * r["robots"]
+        assert r["calls"] == 100 * r["robots"] and r["driver"]["infeasible"] == 0
+        # the work bound stops a cold start's solve; the ticks after it go on and solve
+        assert r["driver"]["solved"] >= 0.9 * r["calls"]
         assert r["min"] <= r["median"] <= r["p99"] <= r["max"]
     small, large = (r["median"] for r in result["ticks"])
     assert small < large  # the tick grows with the team (its QP rows)

@@ -239,10 +239,13 @@ def a_tick_later(rng, state, dt):
 
 def on_firmware(config):
     """The same config on the C firmware, at the tightest QP tolerance the firmware takes (its
-    float32 forces resolve no finer; a spec below it is refused by validate)."""
+    float32 forces resolve no finer; a spec below it is refused by validate), every solve run
+    to its end against the Python optimum (the per-tick work bound is tested on its own)."""
     floor = load_table().param("ctrlQp.tol").minimum
     qp = replace(config.controller.qp, tolerance=max(config.controller.qp.tolerance, floor))
-    return replace(config, controller=replace(config.controller, implementation=Implementation.firmware, qp=qp))
+    named = (*config.controller.firmware_params, ("ctrlQp.work", 0))
+    controller = replace(config.controller, implementation=Implementation.firmware, qp=qp, firmware_params=named)
+    return replace(config, controller=controller)
 
 
 def controller_pair(config):
@@ -875,6 +878,57 @@ def test_qp_rejects_bad_input_and_stops_at_the_iteration_limit():
     status, mu, iterations = solve(hard.c())
     assert status == lib.CT_QP_SOLVED and iterations >= 4
     assert solve(hard.c(max_iterations=1)) == (lib.CT_QP_MAX_ITER, None, 1)
+
+
+def test_work_bound_stops_between_rows_and_the_next_solves_go_on_to_the_answer():
+    """With a work bound a solve stops only between rows: it hands back the active set it has
+    (mu untouched), and solving again from it goes on, to the answer of an unbounded solve."""
+    rng = np.random.default_rng(17)
+    for trial in range(20):
+        problem, _ = random_problem(rng, 10, active_share=0.9)
+        status, answer, unbounded = solve(problem.c())
+        assert status == lib.CT_QP_SOLVED
+        qp, warm = problem.c(), ffi.new("ct_qp_warm *")
+        qp.work_limit = 60
+        statuses, steps = [], 0
+        while not statuses or statuses[-1] == lib.CT_QP_MAX_ITER:
+            status, mu, iterations = solve(qp, warm)
+            statuses.append(status)
+            steps += iterations
+            assert len(statuses) <= 40
+        assert status == lib.CT_QP_SOLVED
+        assert np.abs(mu - answer).max() <= QP_REL * np.linalg.norm(problem.force)
+        if unbounded > 3:  # more than the bound allows at once: it took several solves
+            assert lib.CT_QP_MAX_ITER in statuses and len(statuses) > 1
+
+
+def test_controller_falls_back_while_its_work_bound_spreads_a_solve_over_ticks():
+    """Ten robots starting cold need more QP steps than one tick's work bound: the first ticks
+    fly the min-norm split, then the bound's own answer, the unbounded one; a later tick cut
+    short flies the last feasible solution."""
+    rng = np.random.default_rng(18)
+    exp, azimuths = payload_experiment(rng, 10, "qp", "auto", "reference")
+    bounded = replace(exp, controller=replace(exp.controller, implementation=Implementation.firmware))
+    c = FirmwarePayloadController(bounded, 0)
+    reference_c = FirmwarePayloadController(on_firmware(exp), 0)
+    assert c.params.qp_work_limit == load_table().param("ctrlQp.work").default > 0
+    payload, robots, reference = random_payload_state(rng, exp, azimuths)
+    ticks, answers = [], []  # both integrate the same errors, tick by tick
+    while not ticks or ticks[-1].status != "solved":
+        ticks.append(update(c, 0, payload, robots, reference).allocation)
+        answers.append(update(reference_c, 0, payload, robots, reference).allocation)
+        assert len(ticks) <= 40
+    assert answers[0].status == "solved" and answers[0].iterations > 3
+    assert len(ticks) > 1
+    assert all(t.status == "maximum iterations reached; using min_norm" for t in ticks[:-1])
+    force = np.linalg.norm(np.sum(answers[-1].mu, axis=0))
+    assert np.abs(np.array(ticks[-1].mu) - answers[-1].mu).max() <= QP_REL * force
+    # a tick allowed a single row, on a state that needs more: the last solution flies
+    c.params.qp_work_limit = 1
+    tilted = reference._replace(acceleration=(1.5, -1.0, 0.0))
+    allocation = update(c, 0, payload, robots, tilted).allocation
+    assert allocation.status == "maximum iterations reached; using last feasible"
+    assert allocation.mu == ticks[-1].mu
 
 
 # ---------------------------------------------------------------------------------------------

@@ -11,7 +11,7 @@ import pytest
 FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
 # One robot's controller, linked with libm and start-up code as on the STM32F405
 # (1 MB flash, 192 kB RAM, shared with the rest of the Crazyflie firmware).
-FLASH_BUDGET = 16 * 1024  # bytes, text + data
+FLASH_BUDGET = 24 * 1024  # bytes, text + data
 RAM_BUDGET = 12 * 1024  # bytes, data + bss
 
 

@@ -27,7 +27,7 @@ static ct_state state; /* holds the QP workspace: large, so static */
 static ct_input input;
 static ct_output out;
 static uint32_t spans[CALLS];
-static int handle, call, solved, fallbacks, iterations_max;
+static int handle, call, solved, infeasible, fallbacks, iterations_max;
 static uint32_t started;
 
 static int semihost(int op, void *arg) {
@@ -76,6 +76,7 @@ void bench_run(void) { ct_payload_update(&params, &state, &input, &out); }
 void bench_post(void) {
   spans[call++] = TIM2_CNT - started;
   solved += out.qp_status == CT_QP_SOLVED;
+  infeasible += out.qp_status == CT_QP_INFEASIBLE;
   fallbacks += out.qp_fallback != CT_FALLBACK_NONE;
   if (out.qp_iterations > iterations_max) iterations_max = out.qp_iterations;
 }
@@ -87,7 +88,8 @@ static int ascending(const void *a, const void *b) {
 
 void bench_report(void) {
   qsort(spans, CALLS, sizeof(spans[0]), ascending);
-  sh_printf("TICKS calls=%d min=%lu median=%lu p99=%lu max=%lu solved=%d fallbacks=%d iterations_max=%d\n", CALLS,
-            (unsigned long)spans[0], (unsigned long)spans[CALLS / 2], (unsigned long)spans[(99 * (CALLS - 1)) / 100],
-            (unsigned long)spans[CALLS - 1], solved, fallbacks, iterations_max);
+  sh_printf("TICKS calls=%d min=%lu median=%lu p99=%lu max=%lu solved=%d infeasible=%d fallbacks=%d iterations_max=%d\n",
+            CALLS, (unsigned long)spans[0], (unsigned long)spans[CALLS / 2],
+            (unsigned long)spans[(99 * (CALLS - 1)) / 100], (unsigned long)spans[CALLS - 1], solved, infeasible,
+            fallbacks, iterations_max);
 }

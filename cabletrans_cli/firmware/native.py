@@ -15,7 +15,7 @@ MAX_HYPERPLANES = lib.CT_MAX_HYPERPLANES  # given hyperplanes per robot
 QP_STATUS = {
     lib.CT_QP_SOLVED: SOLVED,
     lib.CT_QP_INFEASIBLE: "primal infeasible",
-    lib.CT_QP_MAX_ITER: "maximum iterations reached",
+    lib.CT_QP_MAX_ITER: "maximum iterations reached",  # or its work bound (ctrlQp.work)
     lib.CT_QP_BAD_INPUT: "bad input",
 }
 FALLBACK = {lib.CT_FALLBACK_LAST_FEASIBLE: LAST_FEASIBLE, lib.CT_FALLBACK_MIN_NORM: MIN_NORM}

@@ -23,6 +23,9 @@ extern "C" {
 #define CT_QP_MAX_ROWS (CT_MAX_ROBOTS * CT_MAX_HYPERPLANES + CT_MAX_ROBOTS * (CT_MAX_ROBOTS - 1) + 15 * CT_MAX_ROBOTS)
 /* an active set never needs more rows than the free dimensions: 3 per robot minus the 3 equalities */
 #define CT_QP_MAX_ACTIVE (3 * CT_MAX_ROBOTS - 3)
+/* the QP factors the active rows of teams up to this size densely (qp.c) */
+#define CT_QP_DENSE_TEAM 3
+#define CT_QP_DENSE_ACTIVE (3 * CT_QP_DENSE_TEAM - 3)
 
 typedef struct { float x, y, z; } ct_vec3;
 typedef struct { float x, y, z, w; } ct_quat;
@@ -79,6 +82,7 @@ typedef struct {
   float max_lift;            /* N, vertical force per cable, <= 0: none */
   float qp_tolerance;        /* N */
   int qp_max_iterations;
+  int qp_work_limit;         /* a solve's work bound (ct_qp.work_limit) */
 } ct_params;
 
 /* What the controller is asked to do this tick (ct_setpoint_input decides it from a setpoint). */
@@ -150,14 +154,28 @@ typedef struct {
   ct_vec3 previous[CT_MAX_ROBOTS];
   float tolerance;
   int max_iterations;
-  /* solver workspace: the Cholesky factor of the active rows' Gram matrix, kept between
-     solves with what it depends on (the robots and normals of the cache_count rows it factors,
-     the team size; cache_count -1: nothing kept), so a warm start on the same rows reuses it */
-  float chol[CT_QP_MAX_ACTIVE * CT_QP_MAX_ACTIVE];
+  /* work bound W: once its steps have cost W, a solve adds no more rows and returns
+     CT_QP_MAX_ITER with the active set it has, which the next solve goes on from; past 2 W it
+     also gives up the row it is adding, unless that is its first. A step costs rows + 4 active
+     rows + 10 robots (about 30 Cortex-M4 instructions a unit); <= 0: no bound */
+  int work_limit;
+  /* solver workspace (qp.c). Teams of up to CT_QP_DENSE_TEAM robots: the Cholesky factor of
+     the active rows' Gram matrix, kept between solves with what it depends on (the robots and
+     normals of the cache_count rows it factors, the team size; cache_count -1: nothing kept),
+     so a warm start on the same rows reuses it. Larger teams: each robot's active rows (at most
+     3), the Cholesky factor of their normals' Gram matrix and the projector onto them (xx, xy,
+     xz, yy, yz, zz), and the factor of the 3 x 3 matrix that couples the robots. */
+  float chol[CT_QP_DENSE_ACTIVE * CT_QP_DENSE_ACTIVE];
   int cache_count;
   int cache_team;
-  int cache_robot[CT_QP_MAX_ACTIVE];
-  ct_vec3 cache_normal[CT_QP_MAX_ACTIVE];
+  int cache_robot[CT_QP_DENSE_ACTIVE];
+  ct_vec3 cache_normal[CT_QP_DENSE_ACTIVE];
+  int block_count[CT_MAX_ROBOTS];
+  int block_rows[CT_MAX_ROBOTS][3];
+  float block_chol[CT_MAX_ROBOTS][9];
+  float block_projector[CT_MAX_ROBOTS][6];
+  float coupling_chol[9];
+  unsigned char held[CT_QP_MAX_ROWS]; /* 1 for the active rows during a scan, else 0 */
 } ct_qp;
 
 /* Controller memory between ticks (one per robot; no state is shared between robots). */

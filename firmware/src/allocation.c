@@ -56,6 +56,7 @@ void ct_qp_build(const ct_params *p, const ct_input *in, ct_vec3 force, const ct
   for (int i = 0; i < n; i++) qp->previous[i] = previous ? previous[i] : v3(0.0f, 0.0f, 0.0f);
   qp->tolerance = p->qp_tolerance;
   qp->max_iterations = p->qp_max_iterations;
+  qp->work_limit = p->qp_work_limit;
   for (int i = 0; i < n; i++)
     for (int k = 0; k < p->hyperplane_count[i]; k++)
       add_row(qp, i, p->hyperplanes[i][k].normal, -p->hyperplanes[i][k].offset);

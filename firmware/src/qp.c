@@ -8,7 +8,7 @@
  * moved onto the affine set (each robot gets an equal share of the residual), and P, the
  * projector onto sum = 0, maps row normals into it. Row r (robot i, normal g) then has
  * Gram entries K_rs = g_r . g_s (delta_{robot r, robot s} - 1/n), so the whole method runs on
- * 3-vectors and a small Cholesky factor of the active rows, with no 3n x 3n matrix anywhere.
+ * 3-vectors and a factor of the active rows' K, with no 3n x 3n matrix anywhere.
  *
  * Iterate: x = y - sum_{r active} lambda_r P a_r with every lambda_r >= 0 (dual feasible).
  * Add the most violated row; step along the part of its normal orthogonal to the active rows,
@@ -17,10 +17,16 @@
  * Warm start: the previous active set, with its multipliers recomputed and negative ones
  * dropped, is a dual-feasible start, so a slowly changing problem needs few steps.
  *
- * The factor is never recomputed: a row joining the active set appends the row of the factor
- * its step has already computed, a row leaving it is removed by Givens rotations (both O(k^2)
- * for k active rows), and it is kept between solves with the rows it factors, so a warm start
- * on unchanged rows (given hyperplanes) only solves with it.
+ * The factor is never recomputed within a solve, and is one of two kinds:
+ * - teams of up to CT_QP_DENSE_TEAM robots (at most 6 active rows): the Cholesky factor of K.
+ *   A row that joins appends the factor row its step has computed, a row that leaves goes by
+ *   Givens rotations, and the factor is kept between solves with the rows it factors, so a warm
+ *   start on unchanged rows (given hyperplanes) only solves with it;
+ * - larger teams: K = B - C C^T / n, with B block diagonal by robot (the Gram matrix of each
+ *   robot's active normals, at most 3 x 3) and C the active normals stacked. By the
+ *   Sherman-Morrison-Woodbury identity a solve needs each robot's block and one 3 x 3 matrix,
+ *   M = n I - sum_i Pi_i (Pi_i the projector onto robot i's active normals): O(k + n) work for
+ *   k active rows, and a row that joins or leaves refactors only its robot's block and M.
  */
 #include <float.h>
 #include <math.h>
@@ -29,7 +35,7 @@
 #include "cabletrans.h"
 #include "ct_math.h"
 
-#define L_AT(L, i, j) ((L)[(i) * CT_QP_MAX_ACTIVE + (j)])
+#define L_AT(L, i, j) ((L)[(i) * CT_QP_DENSE_ACTIVE + (j)])
 /* a row whose part outside the active rows' span is below this share of its own Gram entry
    depends on them: float32 rounding leaves about k FLT_EPSILON there */
 #define DEPENDENT 1e-6f
@@ -38,8 +44,10 @@ typedef struct {
   int n;                          /* robots */
   float share;                    /* 1 / n */
   ct_vec3 y[CT_MAX_ROBOTS];       /* unconstrained optimum on the equality */
+  int dense;                      /* which factor: the dense one (small teams) or the blocks */
   int active[CT_QP_MAX_ACTIVE];   /* active rows, in the factor's order */
   float lambda[CT_QP_MAX_ACTIVE]; /* their multipliers, >= 0 */
+  int slot[CT_QP_MAX_ACTIVE];     /* blocks: each active row's place in its robot's block */
   int count;
   int pending;                    /* row being added, -1 if none */
   float lambda_pending;
@@ -92,9 +100,9 @@ static void backward(const float *L, int k, float *b) {
 /* Row p joins the active rows with multiplier lambda: l = L^-1 K_Wp (forward() of its Gram
    column) and kpp = K_pp give the factor's new row. Returns 0, changing nothing, when p
    depends on the active rows (or no row is left). */
-static int append(ct_qp *qp, solver *sv, int p, float lambda, const float *l, float kpp) {
+static int dense_append(ct_qp *qp, solver *sv, int p, float lambda, const float *l, float kpp) {
   const int k = sv->count;
-  if (k >= CT_QP_MAX_ACTIVE) return 0;
+  if (k >= CT_QP_DENSE_ACTIVE) return 0;
   float d = kpp;
   for (int m = 0; m < k; m++) d -= l[m] * l[m];
   if (!(d > DEPENDENT * kpp)) return 0;
@@ -108,7 +116,7 @@ static int append(ct_qp *qp, solver *sv, int p, float lambda, const float *l, fl
 
 /* Active row k leaves: the rows below it move up, and Givens rotations of columns j, j + 1
    clear what each moved row holds right of its diagonal. */
-static void drop(ct_qp *qp, solver *sv, int k) {
+static void dense_drop(ct_qp *qp, solver *sv, int k) {
   float *L = qp->chol;
   const int last = sv->count - 1;
   for (int m = k; m < last; m++) {
@@ -131,7 +139,7 @@ static void drop(ct_qp *qp, solver *sv, int k) {
 }
 
 /* Row p's Gram column against the active rows and its own entry. */
-static float column(const ct_qp *qp, solver *sv, int p, float *kp) {
+static float column(const ct_qp *qp, const solver *sv, int p, float *kp) {
   for (int k = 0; k < sv->count; k++) kp[k] = gram(qp, sv->share, sv->active[k], p);
   return gram(qp, sv->share, p, p);
 }
@@ -156,42 +164,262 @@ static void remember(ct_qp *qp, const solver *sv) {
   qp->cache_count = sv->count;
 }
 
-/* The warm rows' factor (cached, or built row by row, skipping dependent rows), then the
-   multipliers that make them hold with equality, dropping the most negative until all are >= 0.
-   Returns nonzero when the factor is the cached one, unchanged. */
+/* ---- larger teams: the active rows robot by robot ---- */
+
+/* Robot i's block from its rows by Gram-Schmidt: orthonormal q_a with g_a = sum_b L_ab q_b, so
+   L is the Cholesky factor of N N^T and sum_a q_a q_a^T the projector onto the rows. Returns 0
+   when a row depends on the ones before it. */
+static int block_factor(ct_qp *qp, int i) {
+  float *L = qp->block_chol[i];
+  float *pi = qp->block_projector[i];
+  ct_vec3 q[3];
+  for (int e = 0; e < 6; e++) pi[e] = 0.0f;
+  for (int a = 0; a < qp->block_count[i]; a++) {
+    const ct_vec3 g = qp->normal[qp->block_rows[i][a]];
+    ct_vec3 rest = g;
+    for (int b = 0; b < a; b++) {
+      L[3 * a + b] = vdot(rest, q[b]);
+      rest = vsub(rest, vscale(L[3 * a + b], q[b]));
+    }
+    const float d = vdot(rest, rest);
+    if (!(d > DEPENDENT * vdot(g, g))) return 0;
+    L[3 * a + a] = sqrtf(d);
+    q[a] = vscale(1.0f / L[3 * a + a], rest);
+    pi[0] += q[a].x * q[a].x;
+    pi[1] += q[a].x * q[a].y;
+    pi[2] += q[a].x * q[a].z;
+    pi[3] += q[a].y * q[a].y;
+    pi[4] += q[a].y * q[a].z;
+    pi[5] += q[a].z * q[a].z;
+  }
+  return 1;
+}
+
+/* M = n I - sum_i Pi_i and its Cholesky factor; 0 when M is (numerically) singular: every
+   robot's rows then hold a common direction, and the team's forces cannot shift along it. */
+static int coupling_factor(ct_qp *qp, const solver *sv) {
+  const float n = (float)sv->n;
+  float m[6] = {n, 0.0f, 0.0f, n, 0.0f, n}; /* xx, xy, xz, yy, yz, zz */
+  for (int i = 0; i < sv->n; i++)
+    if (qp->block_count[i] > 0)
+      for (int e = 0; e < 6; e++) m[e] -= qp->block_projector[i][e];
+  float *L = qp->coupling_chol;
+  const float floor = DEPENDENT * n;
+  if (!(m[0] > floor)) return 0;
+  L[0] = sqrtf(m[0]);
+  L[3] = m[1] / L[0];
+  L[6] = m[2] / L[0];
+  const float d1 = m[3] - L[3] * L[3];
+  if (!(d1 > floor)) return 0;
+  L[4] = sqrtf(d1);
+  L[7] = (m[4] - L[6] * L[3]) / L[4];
+  const float d2 = m[5] - L[6] * L[6] - L[7] * L[7];
+  if (!(d2 > floor)) return 0;
+  L[8] = sqrtf(d2);
+  return 1;
+}
+
+/* Solve (L L^T) v = v in place for a lower-triangular 3 x 3 (row-major) factor of size m. */
+static void small_solve(const float *L, int m, float *v) {
+  for (int a = 0; a < m; a++) {
+    float sum = v[a];
+    for (int b = 0; b < a; b++) sum -= L[3 * a + b] * v[b];
+    v[a] = sum / L[3 * a + a];
+  }
+  for (int a = m - 1; a >= 0; a--) {
+    float sum = v[a];
+    for (int b = a + 1; b < m; b++) sum -= L[3 * b + a] * v[b];
+    v[a] = sum / L[3 * a + a];
+  }
+}
+
+/* v = K^-1 v by Woodbury: u = B^-1 v, c = M^-1 C^T u, v = u + B^-1 C c. */
+static void block_solve(const ct_qp *qp, const solver *sv, float *v) {
+  float u[CT_MAX_ROBOTS][3];
+  for (int k = 0; k < sv->count; k++) {
+    u[qp->robot[sv->active[k]]][sv->slot[k]] = v[k];
+  }
+  float c[3] = {0.0f, 0.0f, 0.0f};
+  for (int i = 0; i < sv->n; i++) {
+    const int m = qp->block_count[i];
+    if (m == 0) continue;
+    small_solve(qp->block_chol[i], m, u[i]);
+    for (int a = 0; a < m; a++) {
+      const ct_vec3 g = qp->normal[qp->block_rows[i][a]];
+      c[0] += u[i][a] * g.x;
+      c[1] += u[i][a] * g.y;
+      c[2] += u[i][a] * g.z;
+    }
+  }
+  small_solve(qp->coupling_chol, 3, c);
+  const ct_vec3 cv = v3(c[0], c[1], c[2]);
+  for (int i = 0; i < sv->n; i++) {
+    const int m = qp->block_count[i];
+    if (m == 0) continue;
+    float t[3];
+    for (int a = 0; a < m; a++) t[a] = vdot(qp->normal[qp->block_rows[i][a]], cv);
+    small_solve(qp->block_chol[i], m, t);
+    for (int a = 0; a < m; a++) u[i][a] += t[a];
+  }
+  for (int k = 0; k < sv->count; k++) {
+    v[k] = u[qp->robot[sv->active[k]]][sv->slot[k]];
+  }
+}
+
+/* Row p joins robot i's block; 0, changing nothing, when it depends on the active rows. */
+static int block_join(ct_qp *qp, solver *sv, int p) {
+  const int i = qp->robot[p];
+  if (qp->block_count[i] >= 3) return 0;
+  qp->block_rows[i][qp->block_count[i]++] = p;
+  if (block_factor(qp, i) && coupling_factor(qp, sv)) return 1;
+  qp->block_count[i]--; /* the factors as they were */
+  block_factor(qp, i);
+  coupling_factor(qp, sv);
+  return 0;
+}
+
+/* Active row k leaves its robot's block (a subset of independent rows stays independent). */
+static void block_leave(ct_qp *qp, solver *sv, int k) {
+  const int i = qp->robot[sv->active[k]];
+  const int from = sv->slot[k];
+  const int m = --qp->block_count[i];
+  for (int a = from; a < m; a++) qp->block_rows[i][a] = qp->block_rows[i][a + 1];
+  for (int s = 0; s < sv->count; s++)
+    if (qp->robot[sv->active[s]] == i && sv->slot[s] > from) sv->slot[s]--;
+  block_factor(qp, i);
+  coupling_factor(qp, sv);
+}
+
+/* ---- either factor ---- */
+
+/* How row p stands to the active rows: r = K_WW^-1 K_Wp (how their multipliers shift as p's
+   grows) and the return value zz, the square of the part of P a_p outside their span; l is
+   the dense factor's row for p (unused with the blocks), kpp = K_pp. */
+static float relate(const ct_qp *qp, solver *sv, int p, float *r, float *l, float *kpp) {
+  float kp[CT_QP_MAX_ACTIVE];
+  *kpp = column(qp, sv, p, kp);
+  for (int k = 0; k < sv->count; k++) r[k] = kp[k];
+  if (sv->dense) {
+    forward(qp->chol, sv->count, r);
+    for (int k = 0; k < sv->count; k++) l[k] = r[k];
+    backward(qp->chol, sv->count, r);
+    float zz = *kpp;
+    for (int k = 0; k < sv->count; k++) zz -= kp[k] * r[k];
+    return zz;
+  }
+  block_solve(qp, sv, r);
+  /* z = P a_p - P A_W^T r per robot: its own part minus the team's mean; zz = |z|^2 >= 0 */
+  ct_vec3 own[CT_MAX_ROBOTS];
+  for (int i = 0; i < sv->n; i++) own[i] = v3(0.0f, 0.0f, 0.0f);
+  const ct_vec3 g = qp->normal[p];
+  own[qp->robot[p]] = g;
+  ct_vec3 total = g;
+  for (int k = 0; k < sv->count; k++) {
+    const int s = sv->active[k];
+    const ct_vec3 pull = vscale(r[k], qp->normal[s]);
+    own[qp->robot[s]] = vsub(own[qp->robot[s]], pull);
+    total = vsub(total, pull);
+  }
+  const ct_vec3 mean = vscale(sv->share, total);
+  float zz = 0.0f;
+  for (int i = 0; i < sv->n; i++) {
+    const ct_vec3 z = vsub(own[i], mean);
+    zz += vdot(z, z);
+  }
+  return zz;
+}
+
+/* Row p joins the active rows with multiplier lambda; 0, changing nothing, if it depends on them. */
+static int join(ct_qp *qp, solver *sv, int p, float lambda, const float *l, float kpp) {
+  if (sv->dense) return dense_append(qp, sv, p, lambda, l, kpp);
+  if (sv->count >= CT_QP_MAX_ACTIVE || !block_join(qp, sv, p)) return 0;
+  sv->slot[sv->count] = qp->block_count[qp->robot[p]] - 1;
+  sv->active[sv->count] = p;
+  sv->lambda[sv->count++] = lambda;
+  return 1;
+}
+
+/* Active row k leaves. */
+static void leave(ct_qp *qp, solver *sv, int k) {
+  if (sv->dense) {
+    dense_drop(qp, sv, k);
+    return;
+  }
+  block_leave(qp, sv, k);
+  for (int m = k; m < sv->count - 1; m++) {
+    sv->active[m] = sv->active[m + 1];
+    sv->lambda[m] = sv->lambda[m + 1];
+    sv->slot[m] = sv->slot[m + 1];
+  }
+  sv->count--;
+}
+
+/* b = K_WW^-1 b */
+static void multipliers(const ct_qp *qp, const solver *sv, float *b) {
+  if (sv->dense) {
+    forward(qp->chol, sv->count, b);
+    backward(qp->chol, sv->count, b);
+  } else {
+    block_solve(qp, sv, b);
+  }
+}
+
+/* The warm rows' factor (the dense one cached, or built row by row, skipping dependent rows),
+   then the multipliers that make them hold with equality, dropping the most negative until
+   all are >= 0. Returns nonzero when the factor is the cached one, unchanged. */
 static int warm_start(ct_qp *qp, solver *sv, const ct_qp_warm *warm) {
   sv->count = 0;
   for (int k = 0; k < warm->count && k < CT_QP_MAX_ACTIVE; k++)
     if (warm->rows[k] >= 0 && warm->rows[k] < qp->rows) sv->active[sv->count++] = warm->rows[k];
-  int unchanged = cached(qp, sv);
-  if (!unchanged) {
-    const int wanted = sv->count;
-    int rows[CT_QP_MAX_ACTIVE];
-    for (int k = 0; k < wanted; k++) rows[k] = sv->active[k];
-    sv->count = 0;
-    for (int k = 0; k < wanted; k++) {
-      float l[CT_QP_MAX_ACTIVE];
-      const float kpp = column(qp, sv, rows[k], l);
-      forward(qp->chol, sv->count, l);
-      append(qp, sv, rows[k], 0.0f, l, kpp);
+  const int wanted = sv->count;
+  int unchanged = 0;
+  if (sv->dense) {
+    unchanged = cached(qp, sv);
+    if (!unchanged) {
+      int rows[CT_QP_DENSE_ACTIVE];
+      for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) rows[k] = sv->active[k];
+      sv->count = 0;
+      for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) {
+        float l[CT_QP_DENSE_ACTIVE];
+        const float kpp = column(qp, sv, rows[k], l);
+        forward(qp->chol, sv->count, l);
+        dense_append(qp, sv, rows[k], 0.0f, l, kpp);
+      }
     }
+    qp->cache_count = -1; /* the factor may change from here on */
+  } else { /* every robot's block, then M, once; a robot whose rows depend loses them */
+    for (int i = 0; i < sv->n; i++) qp->block_count[i] = 0;
+    for (int k = 0; k < wanted; k++) {
+      const int r = sv->active[k], i = qp->robot[r];
+      if (qp->block_count[i] < 3) qp->block_rows[i][qp->block_count[i]++] = r;
+    }
+    for (int i = 0; i < sv->n; i++)
+      if (!block_factor(qp, i)) qp->block_count[i] = 0;
+    if (!coupling_factor(qp, sv)) {
+      for (int i = 0; i < sv->n; i++) qp->block_count[i] = 0;
+      coupling_factor(qp, sv);
+    }
+    sv->count = 0;
+    for (int i = 0; i < sv->n; i++)
+      for (int a = 0; a < qp->block_count[i]; a++) {
+        sv->slot[sv->count] = a;
+        sv->active[sv->count++] = qp->block_rows[i][a];
+      }
   }
-  qp->cache_count = -1; /* the factor may change from here on */
   while (sv->count > 0) {
     float b[CT_QP_MAX_ACTIVE];
     for (int k = 0; k < sv->count; k++) {
       int r = sv->active[k];
       b[k] = vdot(qp->normal[r], sv->y[qp->robot[r]]) - qp->bound[r];
     }
-    forward(qp->chol, sv->count, b);
-    backward(qp->chol, sv->count, b);
+    multipliers(qp, sv, b);
     int worst = -1;
     for (int k = 0; k < sv->count; k++) {
       if (b[k] < 0.0f && (worst < 0 || b[k] < b[worst])) worst = k;
       sv->lambda[k] = b[k];
     }
     if (worst < 0) return unchanged;
-    drop(qp, sv, worst);
+    leave(qp, sv, worst);
     unchanged = 0;
   }
   return unchanged;
@@ -204,6 +432,7 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
   *iterations = 0;
   if (n < 1 || n > CT_MAX_ROBOTS || qp->rows < 0 || qp->rows > CT_QP_MAX_ROWS) return CT_QP_BAD_INPUT;
   sv.n = n;
+  sv.dense = n <= CT_QP_DENSE_TEAM;
   sv.share = 1.0f / (float)n;
   sv.pending = -1;
   sv.lambda_pending = 0.0f;
@@ -226,31 +455,44 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
 
   ct_vec3 x[CT_MAX_ROBOTS];
   int status = CT_QP_MAX_ITER;
+  int work = 0, joined = 0; /* rows this solve has added */
   while (*iterations < qp->max_iterations) {
     primal(qp, &sv, x);
-    if (sv.pending < 0) { /* pick the most violated row */
+    if (sv.pending < 0) { /* pick the most violated row that is not active */
+      /* an active row holds by construction: what rounding shows of it (large multipliers
+         make it 1e-6 N) is not a violation, and picking it would cycle */
+      for (int k = 0; k < sv.count; k++) qp->held[sv.active[k]] = 1;
       float worst = qp->tolerance;
       for (int r = 0; r < qp->rows; r++) {
         float v = vdot(qp->normal[r], x[qp->robot[r]]) - qp->bound[r];
-        if (v > worst) { worst = v; sv.pending = r; }
+        if (v > worst && !qp->held[r]) { worst = v; sv.pending = r; }
       }
+      for (int k = 0; k < sv.count; k++) qp->held[sv.active[k]] = 0;
       if (sv.pending < 0) { status = CT_QP_SOLVED; break; }
+      /* a new row only within the work bound: stopped here, the iterate solves the problem on
+         the active rows, and the next solve goes on from them */
+      if (qp->work_limit > 0 && work > qp->work_limit) {
+        sv.pending = -1;
+        break;
+      }
       sv.lambda_pending = 0.0f;
+    }
+    /* this step: the scan, primal(), relate(), a join or a leave. Past twice the bound, a row
+       being added is given up too (its multiplier dropped: what is left is dual feasible),
+       unless it is the solve's first: each solve adds a row, so solves in turn make progress */
+    work += qp->rows + 4 * sv.count + 10 * sv.n;
+    if (qp->work_limit > 0 && work > 2 * qp->work_limit && joined > 0) {
+      sv.pending = -1;
+      break;
     }
     (*iterations)++;
     const int p = sv.pending;
     float violation = vdot(qp->normal[p], x[qp->robot[p]]) - qp->bound[p];
-    /* r = K_WW^-1 K_Wp: how the active multipliers must shift as row p's grows; l = L^-1 K_Wp
-       is the factor's row for p should it join */
-    float kp[CT_QP_MAX_ACTIVE], l[CT_QP_MAX_ACTIVE], r[CT_QP_MAX_ACTIVE];
-    const float kpp = column(qp, &sv, p, kp);
-    memcpy(r, kp, sizeof(float) * (size_t)sv.count);
-    forward(qp->chol, sv.count, r);
-    memcpy(l, r, sizeof(float) * (size_t)sv.count);
-    backward(qp->chol, sv.count, r);
+    float r[CT_QP_MAX_ACTIVE], l[CT_QP_DENSE_ACTIVE], kpp;
+    const float zz = relate(qp, &sv, p, r, l, &kpp);
     unchanged = 0;
     if (violation <= qp->tolerance) { /* dual steps alone satisfied it: it joins as it is */
-      if (!append(qp, &sv, p, sv.lambda_pending, l, kpp)) {
+      if (!join(qp, &sv, p, sv.lambda_pending, l, kpp)) {
         /* it depends on the active rows: they take over its pull, lambda_p P a_p = sum lambda_p r_k P a_k */
         for (int k = 0; k < sv.count; k++) {
           const float moved = sv.lambda[k] + sv.lambda_pending * r[k];
@@ -258,10 +500,9 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
         }
       }
       sv.pending = -1;
+      joined++;
       continue;
     }
-    float zz = kpp;
-    for (int k = 0; k < sv.count; k++) zz -= kp[k] * r[k];
 
     float t_primal = zz > DEPENDENT * kpp ? violation / zz : INFINITY;
     float t_dual = INFINITY;
@@ -274,17 +515,20 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     for (int k = 0; k < sv.count; k++) sv.lambda[k] -= t * r[k];
     sv.lambda_pending += t;
     if (t_primal <= t_dual) { /* full step: row p holds and joins the active set */
-      if (!append(qp, &sv, p, sv.lambda_pending, l, kpp)) { status = CT_QP_INFEASIBLE; break; }
+      if (!join(qp, &sv, p, sv.lambda_pending, l, kpp)) { status = CT_QP_INFEASIBLE; break; }
       sv.pending = -1;
+      joined++;
     } else { /* partial step: a multiplier reached zero, that row leaves */
       sv.lambda[leaving] = 0.0f;
-      drop(qp, &sv, leaving);
+      leave(qp, &sv, leaving);
     }
   }
   if (status == CT_QP_SOLVED) { /* x is this solution's: the last step's primal() found no violated row */
-    /* sum x_i = F holds by construction only up to the rounding of the pulls; numerically
-       dependent active rows (an infeasible problem the pivots let through) drive the multipliers
-       up until that rounding breaks the equality: report it rather than hand out such a point */
+    /* sum x_i = F and the active rows' equalities hold by construction only up to the rounding
+       of the pulls. Where the optimum needs multipliers far above |F| (rows nearly dependent,
+       or an infeasible problem the pivots let through), that rounding breaks them: x is then
+       neither the optimum nor always feasible, and float32 cannot do better, so report it
+       rather than hand out such a point (the controller flies its fallback) */
     ct_vec3 sum = v3(0.0f, 0.0f, 0.0f);
     for (int i = 0; i < n; i++) sum = vadd(sum, x[i]);
     ct_vec3 miss = vsub(sum, qp->force);
@@ -292,11 +536,22 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     float limit = qp->tolerance + 32.0f * FLT_EPSILON * size;
     if (!(fabsf(miss.x) <= limit && fabsf(miss.y) <= limit && fabsf(miss.z) <= limit))
       status = CT_QP_INFEASIBLE;
+    const float held = qp->tolerance + 8.0f * FLT_EPSILON * size; /* a row sums 3 terms, not n */
+    for (int k = 0; k < sv.count && status == CT_QP_SOLVED; k++) {
+      const int r = sv.active[k];
+      const ct_vec3 g = qp->normal[r];
+      const float off = vdot(g, x[qp->robot[r]]) - qp->bound[r];
+      if (!(off * off <= held * held * vdot(g, g))) status = CT_QP_INFEASIBLE; /* |off| <= held |g| */
+    }
   }
-  if (status == CT_QP_SOLVED) { /* the next solve starts from this active set and its factor */
-    for (int i = 0; i < n; i++) mu[i] = x[i];
-    if (unchanged) qp->cache_count = sv.count;
-    else remember(qp, &sv);
+  if (status == CT_QP_SOLVED) for (int i = 0; i < n; i++) mu[i] = x[i];
+  if (status == CT_QP_SOLVED || status == CT_QP_MAX_ITER) {
+    /* the next solve starts from this active set and its factor: the solution's or, out of
+       steps or work, one it goes on from */
+    if (sv.dense) { /* the blocks are rebuilt at every warm start: O(n) */
+      if (unchanged) qp->cache_count = sv.count;
+      else remember(qp, &sv);
+    }
     if (warm) {
       warm->count = sv.count;
       for (int k = 0; k < sv.count; k++) warm->rows[k] = sv.active[k];
