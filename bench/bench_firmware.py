@@ -24,7 +24,7 @@ the C drivers' from the least disturbed of --repeat runs. Instructions per call 
 callgrind as (I2 - I1) / (N2 - N1) over two runs of N1 and N2 calls, so start-up and set-up
 cancel. Exits 1 if the firmware's QP is less than 10x faster
 than OSQP's generated code (time or instructions), breaks a constraint by more than 1e-6 N,
-or fails to solve a tick.
+or leaves a tick unsolved (a tick stopped by the QP's work bound, ctrlQp.work, is counted apart).
 """
 
 from __future__ import annotations
@@ -511,7 +511,7 @@ def seed_table(rows: list) -> str:
 def team_table(rows: list) -> str:
     head = (
         "| robots | hyperplanes | C tick median (us) | C tick p99 (us) | instructions / tick "
-        "| QP iterations median | QP iterations max | max violation (N) | not solved "
+        "| QP iterations median | QP iterations max | max violation (N) | not solved | stopped by the work bound "
         "| bindings median (us) | bindings p99 (us) | Python median (us) | Python p99 (us) "
         "| Python / C (median) |"
     )
@@ -521,7 +521,7 @@ def team_table(rows: list) -> str:
         lines.append(
             f"| {r['robots']} | {r['hyperplanes']} | {c['median_ns'] / 1e3:.2f} | {c['p99_ns'] / 1e3:.2f} "
             f"| {c['instructions']:,.0f} | {c['iterations_median']:g} | {c['iterations_max']} "
-            f"| {max(c['max_violation'], c['max_equality_residual']):.1e} | {c['not_solved']} "
+            f"| {max(c['max_violation'], c['max_equality_residual']):.1e} | {c['not_solved']} | {c['stopped']} "
             f"| {r['bindings_median_us']:.1f} | {r['bindings_p99_us']:.1f} "
             f"| {r['python_median_us']:.1f} | {r['python_p99_us']:.1f} "
             f"| {r['python_median_us'] * 1e3 / c['median_ns']:.0f}x |"

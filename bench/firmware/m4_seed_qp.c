@@ -9,8 +9,7 @@
  * CALLS is the counter's -k (the timed calls). Prints one line "SEED solved=S of=K iterations_max=I".
  */
 #include "bench_random.h"
-#include "cabletrans.h"
-#include "seed_data.h"
+#include "seed_qp.h"
 #include "semihost.h"
 
 #ifndef WARMUP
@@ -33,21 +32,9 @@ static void set_force(void) {
 void bench_run(void) { status = ct_qp_solve(&qp, WARM ? &warm : 0, mu, &iterations); }
 
 void bench_setup(void) {
-  static const float normals[2][3] = SEED_NORMALS;
-  static const float offsets[2] = SEED_OFFSETS;
   const double base[3] = SEED_FORCE;
   seed_forces(forces, WARMUP + CALLS, base, SEED_WEIGHT);
-  qp.team_size = 2;
-  qp.rows = 2;
-  for (int i = 0; i < 2; i++) {
-    qp.robot[i] = i;
-    qp.normal[i].x = normals[i][0];
-    qp.normal[i].y = normals[i][1];
-    qp.normal[i].z = normals[i][2];
-    qp.bound[i] = -offsets[i];
-  }
-  qp.tolerance = SEED_TOLERANCE;
-  qp.max_iterations = SEED_MAX_ITERATIONS;
+  seed_qp(&qp);
   for (int k = 0; k < WARMUP; k++) {
     set_force();
     bench_run();

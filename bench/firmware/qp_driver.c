@@ -11,7 +11,7 @@
 
 #include "cabletrans.h"
 #include "bench_common.h"
-#include "seed_data.h"
+#include "seed_qp.h"
 
 static const float normals[2][3] = SEED_NORMALS;
 static const float offsets[2] = SEED_OFFSETS;
@@ -25,18 +25,7 @@ int main(int argc, char **argv) {
   if (!forces) return 1;
   seed_forces(forces, a.table, base, SEED_WEIGHT);
 
-  qp.team_size = 2;
-  qp.rows = 2;
-  for (int i = 0; i < 2; i++) {
-    qp.robot[i] = i;
-    qp.normal[i].x = normals[i][0];
-    qp.normal[i].y = normals[i][1];
-    qp.normal[i].z = normals[i][2];
-    qp.bound[i] = -offsets[i];
-  }
-  qp.smoothing = 0.0f; /* the seed's plain QP: no previous solution in the objective */
-  qp.tolerance = SEED_TOLERANCE;
-  qp.max_iterations = SEED_MAX_ITERATIONS;
+  seed_qp(&qp);
 
   ct_qp_warm warm = {0, {0}};
   ct_vec3 mu[2];

@@ -57,7 +57,7 @@ int main(int argc, char **argv) {
 
   ct_reset(&state);
   bench_stats s = stats_new(ticks);
-  int fallbacks = 0;
+  int fallbacks = 0, stopped = 0; /* stopped: by the QP's work bound (ctrlQp.work), flying its fallback */
   long long iterations_total = 0;
   double checksum = 0.0;
   for (int k = 0; k < warmup + ticks; k++) {
@@ -75,16 +75,18 @@ int main(int argc, char **argv) {
     s.iterations[s.count++] = out.qp_iterations;
     fallbacks += out.qp_fallback != 0;
     if (out.qp_status != CT_QP_SOLVED) {
-      s.not_solved++;
+      if (out.qp_status == CT_QP_MAX_ITER) stopped++;
+      else s.not_solved++;
       continue;
     }
     check_tick(&s, &state.qp, out.mu);
   }
   bench_args a = {1, warmup, ticks, timing, warmup + ticks};
-  char name[64], extra[160];
+  char name[64], extra[192];
   snprintf(name, sizeof(name), "ct_payload_update, %d robots", params.team_size);
-  snprintf(extra, sizeof(extra), ", \"qp_rows\": %d, \"fallbacks\": %d, \"iterations_total\": %lld, \"checksum\": %.17g",
-           state.qp.rows, fallbacks, iterations_total, checksum);
+  snprintf(extra, sizeof(extra),
+           ", \"qp_rows\": %d, \"fallbacks\": %d, \"stopped\": %d, \"iterations_total\": %lld, \"checksum\": %.17g",
+           state.qp.rows, fallbacks, stopped, iterations_total, checksum);
   report(name, &a, &s, extra);
   return 0;
 }
