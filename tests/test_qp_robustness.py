@@ -8,8 +8,8 @@ Idnani's dual method in float64):
   by its normal's length) and delivers sum mu_i = F (to float32's rounding of the sum);
 - it is the optimum, to 1e-4 of |F|.
 
-An instance counts when it is feasible with room (a linear program in double holds every row
-with a margin of 1e-4 of |F| at some split) and well conditioned: the optimum's multipliers,
+An instance counts when it is feasible with room (some split holds every row with 1e-4 of |F|
+to spare, found in double) and well conditioned: the optimum's multipliers,
 the objective's sensitivity to each row's bound, are at most |F|. Above that the optimum pits
 the cable forces against each other, the pulls' rounding in float32 is larger than the rows'
 tolerance, and the solver must say so rather than answer wrongly: on every other feasible
@@ -21,7 +21,6 @@ import math
 
 import numpy as np
 import quadprog
-from scipy.optimize import linprog
 
 from cabletrans_cli.firmware.native import ffi, lib
 
@@ -107,22 +106,16 @@ def dense(n, robot, normal):
     return np.hstack([np.eye(3)] * n), a
 
 
-def margin(n, force, robot, normal, bound):
-    """Largest s (capped at |F|) with every row held by s |normal_r| at some split; in double."""
+def roomy(n, force, robot, normal, bound, room):
+    """Does some split hold every row with room (N) to spare, room |normal_r| below its bound?
+    In double: quadprog finds a point of the rows moved in by that much, or none."""
     a_eq, a_ub = dense(n, robot, normal)
-    lengths = np.linalg.norm(normal, axis=1)
-    cost = np.zeros(3 * n + 1)
-    cost[-1] = -1.0
-    result = linprog(
-        cost,
-        A_ub=np.hstack([a_ub, lengths[:, None]]),
-        b_ub=bound,
-        A_eq=np.hstack([a_eq, np.zeros((3, 1))]),
-        b_eq=force,
-        bounds=[(None, None)] * (3 * n) + [(None, float(np.linalg.norm(force)))],
-        method="highs",
-    )
-    return -result.fun if result.status == 0 else -math.inf
+    tightened = bound - room * np.linalg.norm(normal, axis=1)
+    try:
+        quadprog.solve_qp(np.eye(3 * n), np.zeros(3 * n), np.vstack([a_eq, -a_ub]).T, np.r_[force, -tightened], meq=3)
+    except ValueError:  # "constraints are inconsistent, no solution"
+        return False
+    return True
 
 
 def reference(n, force, robot, normal, bound, smoothing, previous):
@@ -180,7 +173,7 @@ def test_qp_solves_ten_thousand_random_feasible_allocations_cold_and_warm():
         qp = build(p, inp, force, previous)
         problem = arrays(qp)
         n, f, robot, normal, bound, smoothing, _ = problem
-        if margin(n, f, robot, normal, bound) < MARGIN * np.linalg.norm(f):
+        if not roomy(n, f, robot, normal, bound, MARGIN * np.linalg.norm(f)):
             continue
         solution, multiplier = reference(*problem)
         conditioning = max(1.0, multiplier / np.linalg.norm(f))

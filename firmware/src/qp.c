@@ -552,7 +552,8 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
       if (unchanged) qp->cache_count = sv.count;
       else remember(qp, &sv);
     }
-    if (warm) {
+    const int kept = unchanged && start == warm && warm->count == sv.count; /* it holds them already */
+    if (warm && !kept) {
       warm->count = sv.count;
       for (int k = 0; k < sv.count; k++) warm->rows[k] = sv.active[k];
     }
