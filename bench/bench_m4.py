@@ -167,7 +167,8 @@ def ticks(args, build: Path) -> list[dict]:
     for n in args.teams:
         run = record(n, args.ticks, build)
         row = count([DRIVERS / "m4_tick.c", *firmware_sources()], n * args.ticks,
-                    {"PARAMS": f'"{run.pop("params")}"', "INPUTS": f'"{run.pop("inputs")}"', "TICKS": args.ticks},
+                    {"PARAMS": f'"{run.pop("params")}"', "INPUTS": f'"{run.pop("inputs")}"', "TICKS": args.ticks,
+                     "PARAMS_SIZE": ffi.sizeof("ct_params"), "INPUT_SIZE": ffi.sizeof("ct_input")},
                     [FIRMWARE / "include", FIRMWARE / "src"])
         # the driver's spans are the counter's figures plus one constant: taken from the
         # minimum, checked on the median and the maximum

@@ -6,7 +6,8 @@
  * exactly as that robot ran it.
  *
  * -DPARAMS="path" ROBOTS ct_params records, -DINPUTS="path" ROBOTS x TICKS ct_input records
- * (robot-major), read through semihosting outside the timed calls; CALLS = ROBOTS x TICKS is
+ * (robot-major, PARAMS_SIZE and INPUT_SIZE bytes each), read through semihosting outside the
+ * timed calls; CALLS = ROBOTS x TICKS is
  * the counter's -k. bench_report prints each call's timer span ("TICKS ..."): the counter's own
  * figures are these spans less one constant, which bench_m4.py takes from their minimum and
  * checks on the median and maximum.
@@ -21,6 +22,10 @@
 #define TIM2_CNT (*(volatile uint32_t *)0x40000024u)
 #define SYS_OPEN 0x01
 #define SYS_READ 0x06
+
+/* the records are the host's structs: the same layout on the M4 (4-byte fields only) */
+typedef char params_as_recorded[sizeof(ct_params) == PARAMS_SIZE ? 1 : -1];
+typedef char input_as_recorded[sizeof(ct_input) == INPUT_SIZE ? 1 : -1];
 
 static ct_params params;
 static ct_state state; /* holds the QP workspace: large, so static */

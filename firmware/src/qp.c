@@ -27,6 +27,11 @@
  *   Sherman-Morrison-Woodbury identity a solve needs each robot's block and one 3 x 3 matrix,
  *   M = n I - sum_i Pi_i (Pi_i the projector onto robot i's active normals): O(k + n) work for
  *   k active rows, and a row that joins or leaves refactors only its robot's block and M.
+ *
+ * A solve's work is bounded (qp->work_limit): past the bound it stops between rows, and the
+ * next solve goes on from its active set. An answer is handed out only if its active rows and
+ * the sum hold to float32's rounding (where the optimum's multipliers are far above |F| they
+ * cannot), else it is reported. docs/firmware.md has the figures.
  */
 #include <float.h>
 #include <math.h>
