@@ -40,7 +40,8 @@
 #include "cabletrans.h"
 #include "ct_math.h"
 
-#define L_AT(L, i, j) ((L)[(i) * CT_QP_DENSE_ACTIVE + (j)])
+#define DENSE CT_QP_DENSE_ACTIVE /* the dense factor's row stride; the blocks' is 3 */
+#define L_AT(L, i, j) ((L)[(i) * DENSE + (j)])
 /* a row whose part outside the active rows' span is below this share of its own Gram entry
    depends on them: float32 rounding leaves about k FLT_EPSILON there */
 #define DEPENDENT 1e-6f
@@ -85,50 +86,49 @@ static void primal(const ct_qp *qp, const solver *sv, ct_vec3 *x) {
   for (int i = 0; i < sv->n; i++) x[i] = vadd(vsub(sv->y[i], x[i]), mean);
 }
 
-/* b = L^-1 b and b = L^-T b for the first k rows of the factor */
-static void forward(const float *L, int k, float *b) {
+/* b = L^-1 b and b = L^-T b for the first k rows of a lower-triangular factor, row-major with
+   the given row stride */
+static void forward(const float *L, int stride, int k, float *b) {
   for (int i = 0; i < k; i++) {
     float sum = b[i];
-    for (int m = 0; m < i; m++) sum -= L_AT(L, i, m) * b[m];
-    b[i] = sum / L_AT(L, i, i);
+    for (int m = 0; m < i; m++) sum -= L[i * stride + m] * b[m];
+    b[i] = sum / L[i * stride + i];
   }
 }
 
-static void backward(const float *L, int k, float *b) {
+static void backward(const float *L, int stride, int k, float *b) {
   for (int i = k - 1; i >= 0; i--) {
     float sum = b[i];
-    for (int m = i + 1; m < k; m++) sum -= L_AT(L, m, i) * b[m];
-    b[i] = sum / L_AT(L, i, i);
+    for (int m = i + 1; m < k; m++) sum -= L[m * stride + i] * b[m];
+    b[i] = sum / L[i * stride + i];
   }
 }
 
-/* Row p joins the active rows with multiplier lambda: l = L^-1 K_Wp (forward() of its Gram
-   column) and kpp = K_pp give the factor's new row. Returns 0, changing nothing, when p
-   depends on the active rows (or no row is left). */
-static int dense_append(ct_qp *qp, solver *sv, int p, float lambda, const float *l, float kpp) {
-  const int k = sv->count;
+/* b = (L L^T)^-1 b */
+static void factor_solve(const float *L, int stride, int k, float *b) {
+  forward(L, stride, k, b);
+  backward(L, stride, k, b);
+}
+
+/* The dense factor's row for a row joining the k active rows: l = L^-1 K_Wp (forward() of
+   its Gram column) and kpp = K_pp. Returns 0, changing nothing, when the row depends on them
+   (or no row is left). */
+static int dense_append(ct_qp *qp, int k, const float *l, float kpp) {
   if (k >= CT_QP_DENSE_ACTIVE) return 0;
   float d = kpp;
   for (int m = 0; m < k; m++) d -= l[m] * l[m];
   if (!(d > DEPENDENT * kpp)) return 0;
   memcpy(&L_AT(qp->chol, k, 0), l, sizeof(float) * (size_t)k);
   L_AT(qp->chol, k, k) = sqrtf(d);
-  sv->active[k] = p;
-  sv->lambda[k] = lambda;
-  sv->count++;
   return 1;
 }
 
-/* Active row k leaves: the rows below it move up, and Givens rotations of columns j, j + 1
-   clear what each moved row holds right of its diagonal. */
-static void dense_drop(ct_qp *qp, solver *sv, int k) {
+/* Active row k of count leaves the dense factor: the rows below it move up, and Givens
+   rotations of columns j, j + 1 clear what each moved row holds right of its diagonal. */
+static void dense_drop(ct_qp *qp, int count, int k) {
   float *L = qp->chol;
-  const int last = sv->count - 1;
-  for (int m = k; m < last; m++) {
-    sv->active[m] = sv->active[m + 1];
-    sv->lambda[m] = sv->lambda[m + 1];
-    memcpy(&L_AT(L, m, 0), &L_AT(L, m + 1, 0), sizeof(float) * (size_t)(m + 2));
-  }
+  const int last = count - 1;
+  for (int m = k; m < last; m++) memcpy(&L_AT(L, m, 0), &L_AT(L, m + 1, 0), sizeof(float) * (size_t)(m + 2));
   for (int j = k; j < last; j++) {
     const float a = L_AT(L, j, j), b = L_AT(L, j, j + 1);
     const float rho = sqrtf(a * a + b * b);
@@ -140,7 +140,6 @@ static void dense_drop(ct_qp *qp, solver *sv, int k) {
     }
     L_AT(L, j, j + 1) = 0.0f;
   }
-  sv->count = last;
 }
 
 /* Row p's Gram column against the active rows and its own entry. */
@@ -224,20 +223,6 @@ static int coupling_factor(ct_qp *qp, const solver *sv) {
   return 1;
 }
 
-/* Solve (L L^T) v = v in place for a lower-triangular 3 x 3 (row-major) factor of size m. */
-static void small_solve(const float *L, int m, float *v) {
-  for (int a = 0; a < m; a++) {
-    float sum = v[a];
-    for (int b = 0; b < a; b++) sum -= L[3 * a + b] * v[b];
-    v[a] = sum / L[3 * a + a];
-  }
-  for (int a = m - 1; a >= 0; a--) {
-    float sum = v[a];
-    for (int b = a + 1; b < m; b++) sum -= L[3 * b + a] * v[b];
-    v[a] = sum / L[3 * a + a];
-  }
-}
-
 /* v = K^-1 v by Woodbury: u = B^-1 v, c = M^-1 C^T u, v = u + B^-1 C c. */
 static void block_solve(const ct_qp *qp, const solver *sv, float *v) {
   float u[CT_MAX_ROBOTS][3];
@@ -248,7 +233,7 @@ static void block_solve(const ct_qp *qp, const solver *sv, float *v) {
   for (int i = 0; i < sv->n; i++) {
     const int m = qp->block_count[i];
     if (m == 0) continue;
-    small_solve(qp->block_chol[i], m, u[i]);
+    factor_solve(qp->block_chol[i], 3, m, u[i]);
     for (int a = 0; a < m; a++) {
       const ct_vec3 g = qp->normal[qp->block_rows[i][a]];
       c[0] += u[i][a] * g.x;
@@ -256,14 +241,14 @@ static void block_solve(const ct_qp *qp, const solver *sv, float *v) {
       c[2] += u[i][a] * g.z;
     }
   }
-  small_solve(qp->coupling_chol, 3, c);
+  factor_solve(qp->coupling_chol, 3, 3, c);
   const ct_vec3 cv = v3(c[0], c[1], c[2]);
   for (int i = 0; i < sv->n; i++) {
     const int m = qp->block_count[i];
     if (m == 0) continue;
     float t[3];
     for (int a = 0; a < m; a++) t[a] = vdot(qp->normal[qp->block_rows[i][a]], cv);
-    small_solve(qp->block_chol[i], m, t);
+    factor_solve(qp->block_chol[i], 3, m, t);
     for (int a = 0; a < m; a++) u[i][a] += t[a];
   }
   for (int k = 0; k < sv->count; k++) {
@@ -272,7 +257,7 @@ static void block_solve(const ct_qp *qp, const solver *sv, float *v) {
 }
 
 /* Row p joins robot i's block; 0, changing nothing, when it depends on the active rows. */
-static int block_join(ct_qp *qp, solver *sv, int p) {
+static int block_join(ct_qp *qp, const solver *sv, int p) {
   const int i = qp->robot[p];
   if (qp->block_count[i] >= 3) return 0;
   qp->block_rows[i][qp->block_count[i]++] = p;
@@ -305,9 +290,9 @@ static float relate(const ct_qp *qp, solver *sv, int p, float *r, float *l, floa
   *kpp = column(qp, sv, p, kp);
   for (int k = 0; k < sv->count; k++) r[k] = kp[k];
   if (sv->dense) {
-    forward(qp->chol, sv->count, r);
+    forward(qp->chol, DENSE, sv->count, r);
     for (int k = 0; k < sv->count; k++) l[k] = r[k];
-    backward(qp->chol, sv->count, r);
+    backward(qp->chol, DENSE, sv->count, r);
     float zz = *kpp;
     for (int k = 0; k < sv->count; k++) zz -= kp[k] * r[k];
     return zz;
@@ -334,11 +319,15 @@ static float relate(const ct_qp *qp, solver *sv, int p, float *r, float *l, floa
   return zz;
 }
 
-/* Row p joins the active rows with multiplier lambda; 0, changing nothing, if it depends on them. */
+/* Row p joins the active rows with multiplier lambda (l, kpp: relate()'s, for the dense
+   factor); 0, changing nothing, if it depends on them. */
 static int join(ct_qp *qp, solver *sv, int p, float lambda, const float *l, float kpp) {
-  if (sv->dense) return dense_append(qp, sv, p, lambda, l, kpp);
-  if (sv->count >= CT_QP_MAX_ACTIVE || !block_join(qp, sv, p)) return 0;
-  sv->slot[sv->count] = qp->block_count[qp->robot[p]] - 1;
+  if (sv->dense) {
+    if (!dense_append(qp, sv->count, l, kpp)) return 0;
+  } else {
+    if (sv->count >= CT_QP_MAX_ACTIVE || !block_join(qp, sv, p)) return 0;
+    sv->slot[sv->count] = qp->block_count[qp->robot[p]] - 1;
+  }
   sv->active[sv->count] = p;
   sv->lambda[sv->count++] = lambda;
   return 1;
@@ -346,11 +335,8 @@ static int join(ct_qp *qp, solver *sv, int p, float lambda, const float *l, floa
 
 /* Active row k leaves. */
 static void leave(ct_qp *qp, solver *sv, int k) {
-  if (sv->dense) {
-    dense_drop(qp, sv, k);
-    return;
-  }
-  block_leave(qp, sv, k);
+  if (sv->dense) dense_drop(qp, sv->count, k);
+  else block_leave(qp, sv, k);
   for (int m = k; m < sv->count - 1; m++) {
     sv->active[m] = sv->active[m + 1];
     sv->lambda[m] = sv->lambda[m + 1];
@@ -361,12 +347,8 @@ static void leave(ct_qp *qp, solver *sv, int k) {
 
 /* b = K_WW^-1 b */
 static void multipliers(const ct_qp *qp, const solver *sv, float *b) {
-  if (sv->dense) {
-    forward(qp->chol, sv->count, b);
-    backward(qp->chol, sv->count, b);
-  } else {
-    block_solve(qp, sv, b);
-  }
+  if (sv->dense) factor_solve(qp->chol, DENSE, sv->count, b);
+  else block_solve(qp, sv, b);
 }
 
 /* The warm rows' factor (the dense one cached, or built row by row, skipping dependent rows),
@@ -387,8 +369,8 @@ static int warm_start(ct_qp *qp, solver *sv, const ct_qp_warm *warm) {
       for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) {
         float l[CT_QP_DENSE_ACTIVE];
         const float kpp = column(qp, sv, rows[k], l);
-        forward(qp->chol, sv->count, l);
-        dense_append(qp, sv, rows[k], 0.0f, l, kpp);
+        forward(qp->chol, DENSE, sv->count, l);
+        join(qp, sv, rows[k], 0.0f, l, kpp);
       }
     }
     qp->cache_count = -1; /* the factor may change from here on */
