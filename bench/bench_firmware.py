@@ -60,6 +60,7 @@ from cabletrans_cli.spec import parse_spec  # noqa: E402
 from cabletrans_cli.state import PayloadState, RobotState  # noqa: E402
 from common import (  # noqa: E402
     MASS_PER_ROBOT, command_line, drift, machine, markdown_table, percentile, print_header, ring_robots,
+    tool_version,
 )
 
 DRIVERS = ROOT / "bench" / "firmware"
@@ -480,15 +481,9 @@ def bench_team_qp(args, build: Path, teams: list) -> list[dict]:
 def tool_versions() -> dict:
     import osqp
 
-    def first_line(cmd):
-        try:
-            return run(cmd).splitlines()[0].strip()
-        except (OSError, RuntimeError, IndexError):
-            return "unknown"
-
     return {
-        "gcc": first_line(["gcc", "--version"]),
-        "valgrind": first_line(["valgrind", "--version"]),
+        "gcc": tool_version(["gcc", "--version"]),
+        "valgrind": tool_version(["valgrind", "--version"]),
         "osqp": getattr(osqp, "__version__", "unknown"),
     }
 

@@ -36,7 +36,7 @@ from pathlib import Path
 
 import yaml
 
-from common import ROOT, command_line, machine, markdown_table, print_header, ring_robots
+from common import ROOT, command_line, machine, markdown_table, print_header, ring_robots, tool_version
 
 sys.path.insert(0, str(ROOT))  # run as a script from a checkout
 
@@ -221,13 +221,8 @@ def failures(seed: list[dict], teams: list[dict]) -> list[str]:
 
 
 def tools() -> dict:
-    def first_line(cmd):
-        try:
-            return subprocess.run(cmd, capture_output=True, text=True, timeout=30).stdout.splitlines()[0]
-        except (OSError, IndexError, subprocess.SubprocessError):
-            return "unknown"
-
-    return {"arm_gcc": first_line(["arm-none-eabi-gcc", "--version"]), "qemu": first_line(["qemu-system-arm", "--version"])}
+    return {"arm_gcc": tool_version(["arm-none-eabi-gcc", "--version"]),
+            "qemu": tool_version(["qemu-system-arm", "--version"])}
 
 
 def main(argv: list[str] | None = None) -> int:

@@ -48,6 +48,14 @@ def revision() -> str:
         return "unknown"
 
 
+def tool_version(cmd: list[str]) -> str:
+    """The first line a tool prints for cmd (e.g. `gcc --version`), "unknown" if it cannot."""
+    try:
+        return subprocess.run(cmd, capture_output=True, text=True, timeout=30).stdout.splitlines()[0].strip()
+    except (OSError, IndexError, subprocess.SubprocessError):
+        return "unknown"
+
+
 def machine(**tools: str) -> dict:
     """CPU, Python and platform, then the given tool versions, cabletrans and the load."""
     from cabletrans_cli import __version__
