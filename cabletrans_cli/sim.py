@@ -162,8 +162,6 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
     tracking = [0.0, 0, math.nan]  # the tracking error: sum of squares (m^2), samples, last (m)
     status, message = Outcome.completed, ""
     forces = None
-    fast = FastForward(config, director.team, physics) if FastForward.applies(config, physics, ground) else None
-
     wall_start = time.perf_counter()
     with LogWriter(log_path, config=config, mode="sim") as log:
 
@@ -185,13 +183,24 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
             return None
 
         ticks = TickLogger(log, config)
+        fast = None
+        if FastForward.applies(config, physics, ground):
+            fast = FastForward(config, director.team, physics, ticks.log_every, ticks.scene_every)
+
+        def log_tick(tick, t, state, reference, outputs, forces) -> None:
+            if ticks.tick(tick, t, state.payload, state.robots, reference, outputs, forces, director.measured) \
+                    and progress is not None:
+                progress(t)
+
         try:
             tick = 0
             while not director.done(tick, state.t):
                 # the ticks until the next one the loop must see, natively while nothing happens
-                quiet = min(director.quiet_ticks(tick, state.t), ticks.quiet_ticks(tick)) if fast is not None else 0
+                quiet = director.quiet_ticks(tick, state.t) if fast is not None else 0
                 if quiet and tick:
-                    ran, now, after, changed = fast.run(tick, state, director, quiet, tracking, collisions)
+                    ran, now, after, changed, logged = fast.run(tick, state, director, quiet, tracking, collisions)
+                    for k in logged:
+                        log_tick(k.tick, k.t, k.state, k.reference, k.outputs, k.forces)
                     if ran:
                         tick, state, forces = tick + ran, now, after
                         end = after_step(state, forces) if changed else None
@@ -211,9 +220,7 @@ def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], No
                     tracking[1] += 1
                     tracking[2] = error
 
-                if ticks.tick(tick, t, state.payload, state.robots, reference, outputs, forces, director.measured) \
-                        and progress is not None:
-                    progress(t)
+                log_tick(tick, t, state, reference, outputs, forces)
                 record(collisions.check(t, positions))
                 if collisions.collisions and config.stop_on_collision:
                     status = Outcome.collision

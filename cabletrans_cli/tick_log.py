@@ -21,10 +21,6 @@ class TickLogger:
         self.scene_every = max(1, round(config.controller.rate / min(SCENE_RATE, config.log_rate)))
         self.scene = SceneBuilder.from_config(config)
 
-    def quiet_ticks(self, tick: int) -> int:
-        """How many ticks from `tick` on log nothing."""
-        return min((-tick) % self.log_every, (-tick) % self.scene_every)
-
     def tick(
         self,
         tick: int,

@@ -69,7 +69,9 @@ def test_fast_forward_leaves_the_seed_runs_as_the_loop_runs_them(name, tmp_path,
     """The seed flights on the hybrid physics and the seed hovers on the taut model in C."""
     fast, fast_log, plain, plain_log, forwarded = run_both(flight(name), tmp_path, monkeypatch)
     ticks = round(plain.sim_time * 500)
-    assert forwarded > 0.6 * ticks  # most of the flight is steady: all ticks but looks and samples
+    # every tick is steady but the first, those where something happens and (a flight) the
+    # procedure's looks, one in five; the logged ones run in C as well
+    assert forwarded > (0.78 if "flight" in name else 0.99) * ticks
     assert fast.status == plain.status and fast.sim_time == plain.sim_time
     assert fast.rms_error == plain.rms_error and fast.min_distance == plain.min_distance
     assert [(c.time, c.pair, c.distance) for c in fast.collisions] == [(c.time, c.pair, c.distance) for c in plain.collisions]

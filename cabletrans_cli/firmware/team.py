@@ -77,7 +77,12 @@ class FirmwareTeam:
         self.kinds[0:n] = kinds
         lib.ct_team_update(n, self.params, self.states, self.inputs, self.outputs, self.kinds, self._robots,
                            payload, stride, team, self._references, self.output_block)
-        return _Outputs(self, ffi.unpack(self.output_block, n * self._stride), kinds)
+        return self.outputs_from(ffi.unpack(self.output_block, n * self._stride), kinds)
+
+    def outputs_from(self, block: list[float], kinds: list[int]) -> TeamOutputs:
+        """The outputs in the values of a team output block (ct_team_update's out) of a tick
+        that ran the robots' kinds (CT_TEAM_*)."""
+        return _Outputs(self, block, kinds)
 
     def _measured(self, views):
         """Each robot's payload as its tracker has it (ct_track_update on every new frame, as

@@ -78,7 +78,7 @@ class HybridTeam:
         self.row = ffi.new("double[]", self._row_length)
         self.core = ffi.new("ct_physics *", {  # the fast path's view of it (fast_forward)
             "n": n, "state_size": self.native.state_size, "cables": self.native.cables, "pairs": len(self._pairs),
-            "step": ffi.addressof(lib, "ct_mujoco_physics_step"), "model": self.native})
+            "row_size": self._row_length, "step": ffi.addressof(lib, "ct_mujoco_physics_step"), "model": self.native})
 
     def _native_step(self, n: int):
         """The C side of a step (firmware/host/mujoco_step.h): MuJoCo's arrays and every robot's
@@ -178,7 +178,12 @@ class HybridTeam:
     def read(self) -> tuple[State, Forces]:
         """The state and the last step's forces, from the row the C side filled; the state
         is the one to step from."""
-        x = ffi.unpack(self.row, self._row_length)  # plain floats: small vectors are faster so
+        # unpacked to plain floats: small vectors are faster so than as numpy arrays
+        self._last, forces = self.decode(ffi.unpack(self.row, self._row_length), self.data.time)
+        return self._last, forces
+
+    def decode(self, x: list[float], t: float) -> tuple[State, Forces]:
+        """The state at time t (s) and the last step's forces from a row's values."""
         n = len(self.names)
         robots = robots_from_values(x, n)
         payload = payload_from_values(x, 13 * n) if self.has_payload else None
@@ -193,8 +198,7 @@ class HybridTeam:
             self._contacts(x[self._contacts_row :]),
         )
         # ideal motors produce what they are commanded (within their limits): State.motors None
-        self._last = State(self.data.time, robots, payload, None, None, produced if self._lag else None)
-        return self._last, forces
+        return State(t, robots, payload, None, None, produced if self._lag else None), forces
 
     def _contacts(self, counts: list[float]) -> tuple[tuple[str, str], ...]:
         """The pairs of bodies in contact, each sorted, in sorted order; counts: each pair's

@@ -45,7 +45,7 @@ class NativeTeam:
         self.row = ffi.new("double[]", self._row_length)
         self.core = ffi.new("ct_physics *", {  # the fast path's view of it (fast_forward)
             "n": n, "state_size": self._state_size, "cables": n if self.has_payload else 0, "pairs": 0,
-            "step": ffi.addressof(lib, "ct_taut_physics_step"), "model": s})
+            "row_size": self._row_length, "step": ffi.addressof(lib, "ct_taut_physics_step"), "model": s})
         self._commands = ffi.new("double[]", 4 * n)
         self._last: State | None = None
 
@@ -85,7 +85,11 @@ class NativeTeam:
 
     def read(self, t: float) -> tuple[State, Forces]:
         """The state at time t (s) and the last step's forces, from the row."""
-        x = ffi.unpack(self.row, self._row_length)
+        self._last, forces = self.decode(ffi.unpack(self.row, self._row_length), t)
+        return self._last, forces
+
+    def decode(self, x: list[float], t: float) -> tuple[State, Forces]:
+        """The state at time t (s) and the last step's forces from a row's values."""
         n = self.n
         robots = robots_from_values(x, n)
         k = 13 * n
@@ -101,8 +105,8 @@ class NativeTeam:
             a0 = (x[f + 9 * n], x[f + 9 * n + 1], x[f + 9 * n + 2])
         forces = range(f, f + 8 * n, 8)
         produced = tuple([(x[j + 4], x[j + 5], x[j + 6], x[j + 7]) for j in forces])
-        self._last = State(t, robots, payload, directions, rates, produced if self._lag else None)
-        return self._last, Forces(
+        state = State(t, robots, payload, directions, rates, produced if self._lag else None)
+        return state, Forces(
             tuple([x[j] for j in forces]),
             tuple([(x[j + 1], x[j + 2], x[j + 3]) for j in forces]),
             tensions,

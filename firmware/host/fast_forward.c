@@ -47,6 +47,12 @@ static int changed(const ct_physics *s, const ct_ff *f, const double *before, co
   return 0;
 }
 
+/* tick j of the stretch is one the simulator logs */
+static int logged(const ct_ff *f, int j) {
+  const long tick = f->first_tick + j;
+  return (f->log_every > 0 && tick % f->log_every == 0) || (f->scene_every > 0 && tick % f->scene_every == 0);
+}
+
 int ct_fast_forward(const ct_physics *s, ct_ff *f, int ticks, int nstep, const int *kinds,
                     const double *references, const double *tracked_references, double *row,
                     int *stop) {
@@ -58,6 +64,7 @@ int ct_fast_forward(const ct_physics *s, ct_ff *f, int ticks, int nstep, const i
     *stop = CT_FF_BEFORE;
     return 0;
   }
+  f->captured = 0;
   for (int j = 0; j < ticks; j++) {
     const int *k = kinds + j * n;
     if (collision_changes(s, f, row)) {
@@ -84,6 +91,12 @@ int ct_fast_forward(const ct_physics *s, ct_ff *f, int ticks, int nstep, const i
     for (int i = 0; i < n; i++)
       for (int m = 0; m < 4; m++)
         f->commands[4 * i + m] = k[i] == CT_TEAM_OFF ? 0.0 : f->out[i * stride + 4 + m];
+    if (logged(f, j)) {
+      double *c = f->capture + (size_t)f->captured * (size_t)(s->row_size + n * stride);
+      memcpy(c, row, (size_t)s->row_size * sizeof *row);
+      memcpy(c + s->row_size, f->out, (size_t)(n * stride) * sizeof *row);
+      f->captured_ticks[f->captured++] = j;
+    }
     memcpy(before, row + watched, (size_t)flags * sizeof *row);
     s->step(s->model, f->commands, nstep, row);
     if (changed(s, f, before, row)) {

@@ -22,7 +22,7 @@ extern "C" {
 /* A physics in C as the fast path sees it: its row holds each robot's state (13 values, its
    position first) at 13 i, the payload's at 13 n, then after state_size values per robot 8
    (the last step's wrench and motor forces), each cable's tension and each watched pair's
-   contact count. */
+   contact count; row_size values in all. */
 typedef void (*ct_physics_step)(const void *model, const double *motor_forces, int nstep, double *row);
 
 typedef struct {
@@ -30,6 +30,7 @@ typedef struct {
   int state_size;
   int cables;         /* tensions after the forces (n with a payload, else 0) */
   int pairs;          /* contact counts after the tensions */
+  int row_size;
   ct_physics_step step;
   const void *model;  /* what step is given: a ct_mujoco or a ct_taut */
 } ct_physics;
@@ -65,11 +66,21 @@ typedef struct {
   double error_samples; /* ticks with a reference */
   double last_error;    /* m */
   double min_distance;  /* m: closest approach of any pair */
+  /* the ticks the simulator logs (a sample every log_every ticks, a scene every scene_every,
+     counted from first_tick; 0: none): each one's row before its step, then the team's
+     output block, is copied to capture (row_size + n (CT_TEAM_OUTPUT + 3 n) values per tick),
+     and its index in the stretch to captured_ticks; captured counts them */
+  int log_every, scene_every;
+  long first_tick;
+  double *capture;
+  int *captured_ticks;
+  int captured;
 } ct_ff;
 
 /* Up to `ticks` ticks from the state in row (as the physics' step leaves it): tick j runs robot
    i's kinds[j n + i] on references[(j n + i) CT_TEAM_REFERENCE ...], with the tracked
-   reference position at tracked_references[3 j ...] (NaN: none). Returns the ticks that ran
+   reference position at tracked_references[3 j ...] (NaN: none). A tick to log is captured
+   (ct_ff's capture) and runs on, so only what the monitors must see stops a stretch. Returns the ticks that ran
    (their steps taken); *stop says why it ended (enum ct_ff_stop). */
 int ct_fast_forward(const ct_physics *s, ct_ff *f, int ticks, int nstep, const int *kinds,
                     const double *references, const double *tracked_references, double *row,
