@@ -36,7 +36,8 @@ from pathlib import Path
 
 import yaml
 
-from common import ROOT, command_line, machine, markdown_table, print_header, ring_robots, tool_version
+from common import (ROOT, command_line, machine, markdown_table, print_header, ring_robots, ring_safety_angle,
+                    tool_version)
 
 sys.path.insert(0, str(ROOT))  # run as a script from a checkout
 
@@ -118,14 +119,16 @@ def seed_qp(args, build: Path) -> list[dict]:
 
 
 def team_config(n: int):
-    """n robots 35 deg from vertical in a ring, QP with automatic hyperplanes, flying a
-    figure-8 of 0.3 m in 4 s: the pairs' hyperplanes turn with the team, rows come and go."""
+    """n robots 35 deg from vertical in a ring, QP with automatic hyperplanes (their safety angle
+    holding the ring), flying a figure-8 of 0.3 m in 2 s: the pairs' hyperplanes turn with the
+    team, rows come and go."""
     spec = {
         "name": f"m4_team_{n}",
         "payload": {"mass": 0.005 * n},
         "robots": ring_robots(n, 35.0),
-        "controller": {"implementation": "firmware", "allocation": "qp", "qp": {"hyperplanes": "auto"}},
-        "reference": {"type": "figure8", "amplitude": [0.3, 0.3], "period": 4.0},
+        "controller": {"implementation": "firmware", "allocation": "qp",
+                       "qp": {"hyperplanes": "auto", "safety_angle": ring_safety_angle(n, 35.0)}},
+        "reference": {"type": "figure8", "amplitude": [0.3, 0.3], "period": 2.0},
     }
     return resolve(parse_spec(yaml.safe_dump(spec), source=f"team of {n}"))
 

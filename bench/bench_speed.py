@@ -25,20 +25,22 @@ from pathlib import Path
 
 import yaml
 
-from common import ROOT, command_line, machine, markdown_table, print_header, ring_robots
+from common import ROOT, command_line, machine, markdown_table, print_header, ring_robots, ring_safety_angle
 
 FROM_VERTICAL = 35.0  # deg, the seed example's cable angle
 MASS_PER_ROBOT = 0.005  # kg
 
 
 def team(n: int, implementation: str, duration: float) -> dict:
-    """n robots in a ring under a payload at hover, QP with automatic hyperplanes."""
+    """n robots in a ring under a payload at hover, QP with automatic hyperplanes whose safety
+    angle holds the ring."""
     return {
         "name": f"team_{n}",
         "duration": duration,
         "payload": {"mass": MASS_PER_ROBOT * n},
         "robots": ring_robots(n, FROM_VERTICAL),
-        "controller": {"implementation": implementation, "allocation": "qp", "qp": {"hyperplanes": "auto"}},
+        "controller": {"implementation": implementation, "allocation": "qp",
+                       "qp": {"hyperplanes": "auto", "safety_angle": ring_safety_angle(n, FROM_VERTICAL)}},
         "reference": {"type": "hover", "position": [0, 0, 0]},
     }
 

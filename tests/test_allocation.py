@@ -475,3 +475,27 @@ def test_default_safety_angle_comes_from_the_collision_distance():
 
     # given hyperplanes: no automatic rows at all
     assert make_allocator(resolve(parse_spec(SEED_QP.read_text()))).auto_hyperplanes is False
+
+
+@pytest.mark.parametrize("n", [3, 5, 8, 10])
+def test_a_ring_settles_where_its_hyperplanes_lean_its_cable_forces(n):
+    """n robots evenly spaced in a ring at hover: the QP leans every cable force by
+    atan(tan(alpha) / sin(180 deg / n)) from F_d (docs/spec.md, "Rings of robots"), whatever
+    the ring's cable angle, and the safety angle atan(tan(theta) sin(180 deg / n)) leans them
+    exactly along cables theta from vertical, so that ring stays where it is."""
+    weight = 0.005 * n * 9.81
+    alpha = math.radians(5.74)
+    theta = math.radians(35.0)
+    held = math.atan(math.tan(theta) * math.sin(math.pi / n))
+    for safety, lean in ((alpha, math.atan(math.tan(alpha) / math.sin(math.pi / n))), (held, theta)):
+        for from_vertical in (math.radians(20.0), theta, math.radians(50.0)):
+            azimuths = [2.0 * math.pi * i / n for i in range(n)]
+            positions = tuple((math.sin(from_vertical) * math.cos(a), math.sin(from_vertical) * math.sin(a),
+                               math.cos(from_vertical)) for a in azimuths)
+            allocation = QpAllocator(n, auto_hyperplanes=True, safety_angle=safety).allocate(
+                (0.0, 0.0, weight), positions, (0.0, 0.0, 0.0))
+            assert allocation.status == "solved"
+            for mu, a in zip(allocation.mu, azimuths):
+                outward = mu[0] * math.cos(a) + mu[1] * math.sin(a)
+                assert math.atan2(outward, mu[2]) == pytest.approx(lean, abs=1e-5)
+                assert abs(mu[1] * math.cos(a) - mu[0] * math.sin(a)) < 1e-6  # no sideways pull

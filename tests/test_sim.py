@@ -11,6 +11,7 @@ from cabletrans_cli.config import AllocationMethod
 from cabletrans_cli.inputs import load_config
 from cabletrans_cli.outcome import Outcome
 from cabletrans_cli.sim import simulate
+from specs import config_of
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 
@@ -148,3 +149,29 @@ def test_three_robots_fly_a_figure8_apart_with_automatic_hyperplanes(tmp_path):
     assert result.rms_error < 0.05
     summary = log.messages("/summary")[0][1]
     assert summary["rms_error_m"] == pytest.approx(result.rms_error)
+
+
+def ring(n: int, safety_angle: float | None) -> dict:
+    """n robots on 1 m cables 35 deg from vertical, evenly spaced, hovering a payload of 5 g
+    per robot with automatic hyperplanes, the firmware's controllers."""
+    robots = [{"name": f"cf{i + 1}", "cable": {"length": 1.0, "angles": {"from_vertical": 35.0, "azimuth": 360.0 * i / n}}}
+              for i in range(n)]
+    qp = {"hyperplanes": "auto"} if safety_angle is None else {"hyperplanes": "auto", "safety_angle": safety_angle}
+    return {"name": "ring", "duration": 8.0, "payload": {"mass": 0.005 * n}, "robots": robots,
+            "controller": {"implementation": "firmware", "allocation": "qp", "qp": qp},
+            "reference": {"type": "hover"}}
+
+
+def test_a_ring_of_ten_hovers_at_the_safety_angle_that_holds_it_and_falls_at_the_default(tmp_path):
+    """docs/spec.md, "Rings of robots": the default angle draws the ring in until it falls; the
+    angle atan(tan(35 deg) sin(18 deg)) keeps it where it starts."""
+    held = math.degrees(math.atan(math.tan(math.radians(35.0)) * math.sin(math.pi / 10)))
+    steady = simulate(config_of(ring(10, held)), tmp_path / "held.mcap")
+    assert steady.status is Outcome.completed and steady.rms_error < 0.005
+    assert steady.min_distance > 0.3 and not steady.collisions
+    log = read_log(tmp_path / "held.mcap")
+    _, tension = series(log, "/robots/cf1/cable", "tension")
+    assert tension.min() > 0.0  # taut throughout
+    simulate(config_of(ring(10, None)), tmp_path / "default.mcap")
+    _, payload = series(read_log(tmp_path / "default.mcap"), "/payload/state", "position")
+    assert payload[:, 2].min() < -0.5  # fallen
