@@ -902,6 +902,43 @@ def test_work_bound_stops_between_rows_and_the_next_solves_go_on_to_the_answer()
             assert lib.CT_QP_MAX_ITER in statuses and len(statuses) > 1
 
 
+def test_a_warm_start_that_would_pass_the_work_bound_starts_cold():
+    """A warm start's own work counts (its rows' blocks and multipliers): when its rows must be
+    dropped and the bound has no room for the rebuild, the solve starts from no rows instead,
+    adds its one row and stops; solving on from there reaches the answer. Unbounded, the same
+    warm start keeps the rows whose multipliers stay positive."""
+    rng = np.random.default_rng(19)
+    tried = 0
+    for trial in range(40):
+        problem, _ = random_problem(rng, 10, active_share=0.9)
+        qp, warm = problem.c(), ffi.new("ct_qp_warm *")
+        if solve(qp, warm)[0] != lib.CT_QP_SOLVED or warm.count < 4:
+            continue
+        # F turned about the vertical: most rows' multipliers change sign, some stay positive
+        turned = problem.force * np.array([-1.0, -1.0, 1.0])
+        set_vec(qp.force, turned)
+        unbounded_warm = ffi.new("ct_qp_warm *", {"count": warm.count, "rows": list(warm.rows)})
+        unbounded = problem.c()
+        set_vec(unbounded.force, turned)
+        status, answer, _ = solve(unbounded, unbounded_warm)
+        if status != lib.CT_QP_SOLVED:
+            continue
+        qp.work_limit = 1
+        status, mu, iterations = solve(qp, warm)
+        if status == lib.CT_QP_SOLVED:
+            continue  # every warm row kept its sign: nothing to drop
+        tried += 1
+        assert status == lib.CT_QP_MAX_ITER and mu is None
+        assert warm.count <= 1 and iterations >= 1  # from no rows: one row added
+        for _ in range(60):
+            status, mu, _ = solve(qp, warm)
+            if status != lib.CT_QP_MAX_ITER:
+                break
+        assert status == lib.CT_QP_SOLVED
+        assert np.abs(mu - answer).max() <= QP_REL * np.linalg.norm(turned)
+    assert tried >= 5
+
+
 def test_controller_falls_back_while_its_work_bound_spreads_a_solve_over_ticks():
     """Ten robots starting cold need more QP steps than one tick's work bound: the first ticks
     fly the min-norm split, then the bound's own answer, the unbounded one; a later tick cut

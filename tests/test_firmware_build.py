@@ -13,6 +13,11 @@ FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
 # (1 MB flash, 192 kB RAM, shared with the rest of the Crazyflie firmware).
 FLASH_BUDGET = 24 * 1024  # bytes, text + data
 RAM_BUDGET = 12 * 1024  # bytes, data + bss
+# The controller runs on the stabilizer task's 1,800 B stack: less the task's own frames above
+# it (stabilizerTask 88, the controller dispatch 8, the glue's controllerOutOfTree 40) and an
+# exception's frame with the FPU's registers (104), 1,560 B are left; the budget keeps a third
+# of a kilobyte of that for libm's leaf calls and later changes.
+STACK_BUDGET = 1200  # bytes, the deepest chain of frames from a controller's entry point
 
 
 def make(target: str, tmp_path: Path) -> str:
@@ -49,6 +54,47 @@ def test_cortex_m4_build_fits_the_budget(tmp_path):
     text, data, bss = (int(x) for x in report.strip().splitlines()[-1].split()[:3])
     assert text + data <= FLASH_BUDGET
     assert data + bss <= RAM_BUDGET
+
+
+def deepest_chains(folder: Path) -> dict[str, tuple[int, list[str]]]:
+    """For every function, the bytes of its deepest chain of static frames and the chain, from
+    gcc's -fstack-usage -fcallgraph-info=su output in folder."""
+    frames, calls = {}, {}
+    for info in folder.glob("*.ci"):
+        text = info.read_text()
+        for title, label in re.findall(r'node: \{ title: "([^"]+)" label: "([^"]*)"', text):
+            size = re.search(r"(\d+) bytes \((\w+)", label)
+            if size:
+                assert size.group(2) == "static", (title, label)  # no frame sized at run time
+                frames[title] = int(size.group(1))
+        for source, target in re.findall(r'edge: \{ sourcename: "([^"]+)" targetname: "([^"]+)"', text):
+            calls.setdefault(source, set()).add(target)
+
+    def deepest(name, seen=()):
+        assert name not in seen, f"recursion through {name}"
+        below = [deepest(c, (*seen, name)) for c in calls.get(name, ())]
+        size, chain = max(below, default=(0, []))
+        return frames.get(name, 0) + size, [name.split(":")[-1], *chain]
+
+    return {name.split(":")[-1]: deepest(name) for name in frames}
+
+
+@pytest.mark.skipif(
+    shutil.which("arm-none-eabi-gcc") is None and not os.environ.get("CI"),
+    reason="gcc-arm-none-eabi is not installed (CI installs it)",
+)
+@pytest.mark.parametrize("optimisation", ["-Os", "-O2"])  # crazyflie-firmware's, the Makefile's
+def test_a_controller_tick_fits_the_stabilizer_tasks_stack(optimisation, tmp_path):
+    flags = ["-std=c99", optimisation, "-fno-math-errno", f"-I{FIRMWARE / 'include'}", "-mcpu=cortex-m4", "-mthumb",
+             "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-fstack-usage", "-fcallgraph-info=su"]
+    for source in ("controller", "allocation", "qp"):
+        subprocess.run(["arm-none-eabi-gcc", *flags, "-c", str(FIRMWARE / "src" / f"{source}.c"),
+                        "-o", str(tmp_path / f"{source}.o")], check=True, cwd=tmp_path)
+    chains = deepest_chains(tmp_path)
+    for entry in ("ct_payload_update", "ct_single_update"):
+        size, chain = chains[entry]
+        assert 0 < size <= STACK_BUDGET, (entry, size, chain)
+    assert "solve_from" in chains["ct_payload_update"][1]  # the QP is on the deepest chain
 
 
 # -- the out-of-tree build against crazyflie-firmware itself -----------------------------------

@@ -141,6 +141,20 @@ typedef struct {
   int rows[CT_QP_MAX_ACTIVE];
 } ct_qp_warm;
 
+/* One solve's working state (qp.c): kept with the QP rather than on the stabilizer task's stack. */
+typedef struct {
+  int n;                          /* robots */
+  float share;                    /* 1 / n */
+  ct_vec3 y[CT_MAX_ROBOTS];       /* unconstrained optimum on the equality */
+  int dense;                      /* which factor: the dense one (small teams) or the blocks */
+  int active[CT_QP_MAX_ACTIVE];   /* active rows, in the factor's order */
+  float lambda[CT_QP_MAX_ACTIVE]; /* their multipliers, >= 0 */
+  int slot[CT_QP_MAX_ACTIVE];     /* blocks: each active row's place in its robot's block */
+  int count;
+  int pending;                    /* row being added, -1 if none */
+  float lambda_pending;
+} ct_qp_solver;
+
 /* A QP of the allocation's form: minimise 1/2 sum |mu_i|^2 + smoothing sum |mu_i - prev_i|^2
    subject to sum mu_i = force and normal_r . mu_{robot_r} <= bound_r for every row r. */
 typedef struct {
@@ -154,17 +168,19 @@ typedef struct {
   ct_vec3 previous[CT_MAX_ROBOTS];
   float tolerance;
   int max_iterations;
-  /* work bound W: once its steps have cost W, a solve adds no more rows and returns
-     CT_QP_MAX_ITER with the active set it has, which the next solve goes on from; past 2 W it
-     also gives up the row it is adding, unless that is its first. A step costs rows + 4 active
-     rows + 10 robots (about 30 Cortex-M4 instructions a unit); <= 0: no bound */
+  /* work bound W: once its warm start and steps have cost W, a solve adds no more rows and
+     returns CT_QP_MAX_ITER with the active set it has, which the next solve goes on from; past
+     2 W it also gives up the row it is adding, unless that is the tick's first. A step costs
+     rows + 4 active rows + 10 robots, a build of the warm start's factor 4 active rows + 10
+     robots (about 30 Cortex-M4 instructions a unit); <= 0: no bound */
   int work_limit;
   /* solver workspace (qp.c). Teams of up to CT_QP_DENSE_TEAM robots: the Cholesky factor of
      the active rows' Gram matrix, kept between solves with what it depends on (the robots and
      normals of the cache_count rows it factors, the team size; cache_count -1: nothing kept),
      so a warm start on the same rows reuses it. Larger teams: each robot's active rows (at most
-     3), the Cholesky factor of their normals' Gram matrix and the projector onto them (xx, xy,
-     xz, yy, yz, zz), and the factor of the 3 x 3 matrix that couples the robots. */
+     3), the Cholesky factor of their normals' Gram matrix, their orthonormal basis and the
+     projector onto them (xx, xy, xz, yy, yz, zz), and the factor of the 3 x 3 matrix that
+     couples the robots. */
   float chol[CT_QP_DENSE_ACTIVE * CT_QP_DENSE_ACTIVE];
   int cache_count;
   int cache_team;
@@ -174,8 +190,10 @@ typedef struct {
   int block_rows[CT_MAX_ROBOTS][3];
   float block_chol[CT_MAX_ROBOTS][9];
   float block_projector[CT_MAX_ROBOTS][6];
+  ct_vec3 block_basis[CT_MAX_ROBOTS][3];
   float coupling_chol[9];
   unsigned char held[CT_QP_MAX_ROWS]; /* 1 for the active rows during a scan, else 0 */
+  ct_qp_solver solver;
 } ct_qp;
 
 /* Controller memory between ticks (one per robot; no state is shared between robots). */

@@ -28,10 +28,11 @@
  *   M = n I - sum_i Pi_i (Pi_i the projector onto robot i's active normals): O(k + n) work for
  *   k active rows, and a row that joins or leaves refactors only its robot's block and M.
  *
- * A solve's work is bounded (qp->work_limit): past the bound it stops between rows, and the
- * next solve goes on from its active set. An answer is handed out only if its active rows and
- * the sum hold to float32's rounding (where the optimum's multipliers are far above |F| they
- * cannot), else it is reported. docs/firmware.md has the figures.
+ * A solve's work is bounded (qp->work_limit, its warm start included): past the bound it stops
+ * between rows (a tick's first row is always added), and the next solve goes on from its
+ * active set. An answer is handed out only if its active rows and the sum hold to float32's
+ * rounding (where the optimum's multipliers are far above |F| they cannot), else it is
+ * reported. docs/firmware.md has the figures.
  */
 #include <float.h>
 #include <math.h>
@@ -46,18 +47,7 @@
    depends on them: float32 rounding leaves about k FLT_EPSILON there */
 #define DEPENDENT 1e-6f
 
-typedef struct {
-  int n;                          /* robots */
-  float share;                    /* 1 / n */
-  ct_vec3 y[CT_MAX_ROBOTS];       /* unconstrained optimum on the equality */
-  int dense;                      /* which factor: the dense one (small teams) or the blocks */
-  int active[CT_QP_MAX_ACTIVE];   /* active rows, in the factor's order */
-  float lambda[CT_QP_MAX_ACTIVE]; /* their multipliers, >= 0 */
-  int slot[CT_QP_MAX_ACTIVE];     /* blocks: each active row's place in its robot's block */
-  int count;
-  int pending;                    /* row being added, -1 if none */
-  float lambda_pending;
-} solver;
+typedef ct_qp_solver solver;
 
 static float gram(const ct_qp *qp, float share, int r, int s) {
   float g = vdot(qp->normal[r], qp->normal[s]);
@@ -176,7 +166,7 @@ static void remember(ct_qp *qp, const solver *sv) {
 static int block_factor(ct_qp *qp, int i) {
   float *L = qp->block_chol[i];
   float *pi = qp->block_projector[i];
-  ct_vec3 q[3];
+  ct_vec3 *q = qp->block_basis[i];
   for (int e = 0; e < 6; e++) pi[e] = 0.0f;
   for (int a = 0; a < qp->block_count[i]; a++) {
     const ct_vec3 g = qp->normal[qp->block_rows[i][a]];
@@ -223,22 +213,21 @@ static int coupling_factor(ct_qp *qp, const solver *sv) {
   return 1;
 }
 
-/* v = K^-1 v by Woodbury: u = B^-1 v, c = M^-1 C^T u, v = u + B^-1 C c. */
+/* v = K^-1 v by Woodbury, K^-1 = B^-1 + B^-1 C M^-1 C^T B^-1, with each robot's rows N = L Q
+   (Q its orthonormal basis): w = L^-1 v, c = M^-1 sum Q^T w, v = L^-T (w + Q c). */
 static void block_solve(const ct_qp *qp, const solver *sv, float *v) {
-  float u[CT_MAX_ROBOTS][3];
-  for (int k = 0; k < sv->count; k++) {
-    u[qp->robot[sv->active[k]]][sv->slot[k]] = v[k];
-  }
+  float w[CT_MAX_ROBOTS][3];
+  for (int k = 0; k < sv->count; k++) w[qp->robot[sv->active[k]]][sv->slot[k]] = v[k];
   float c[3] = {0.0f, 0.0f, 0.0f};
   for (int i = 0; i < sv->n; i++) {
     const int m = qp->block_count[i];
     if (m == 0) continue;
-    factor_solve(qp->block_chol[i], 3, m, u[i]);
+    forward(qp->block_chol[i], 3, m, w[i]);
     for (int a = 0; a < m; a++) {
-      const ct_vec3 g = qp->normal[qp->block_rows[i][a]];
-      c[0] += u[i][a] * g.x;
-      c[1] += u[i][a] * g.y;
-      c[2] += u[i][a] * g.z;
+      const ct_vec3 q = qp->block_basis[i][a];
+      c[0] += w[i][a] * q.x;
+      c[1] += w[i][a] * q.y;
+      c[2] += w[i][a] * q.z;
     }
   }
   factor_solve(qp->coupling_chol, 3, 3, c);
@@ -246,14 +235,10 @@ static void block_solve(const ct_qp *qp, const solver *sv, float *v) {
   for (int i = 0; i < sv->n; i++) {
     const int m = qp->block_count[i];
     if (m == 0) continue;
-    float t[3];
-    for (int a = 0; a < m; a++) t[a] = vdot(qp->normal[qp->block_rows[i][a]], cv);
-    factor_solve(qp->block_chol[i], 3, m, t);
-    for (int a = 0; a < m; a++) u[i][a] += t[a];
+    for (int a = 0; a < m; a++) w[i][a] += vdot(qp->block_basis[i][a], cv);
+    backward(qp->block_chol[i], 3, m, w[i]);
   }
-  for (int k = 0; k < sv->count; k++) {
-    v[k] = u[qp->robot[sv->active[k]]][sv->slot[k]];
-  }
+  for (int k = 0; k < sv->count; k++) v[k] = w[qp->robot[sv->active[k]]][sv->slot[k]];
 }
 
 /* Row p joins robot i's block; 0, changing nothing, when it depends on the active rows. */
@@ -345,148 +330,185 @@ static void leave(ct_qp *qp, solver *sv, int k) {
   sv->count--;
 }
 
-/* b = K_WW^-1 b */
-static void multipliers(const ct_qp *qp, const solver *sv, float *b) {
+/* The multipliers that make the active rows hold with equality at y: K_WW^-1 (A_W y - b_W). */
+static void equality_multipliers(const ct_qp *qp, const solver *sv, float *b) {
+  for (int k = 0; k < sv->count; k++) {
+    int r = sv->active[k];
+    b[k] = vdot(qp->normal[r], sv->y[qp->robot[r]]) - qp->bound[r];
+  }
   if (sv->dense) factor_solve(qp->chol, DENSE, sv->count, b);
   else block_solve(qp, sv, b);
 }
 
-/* The warm rows' factor (the dense one cached, or built row by row, skipping dependent rows),
-   then the multipliers that make them hold with equality, dropping the most negative until
-   all are >= 0. Returns nonzero when the factor is the cached one, unchanged. */
-static int warm_start(ct_qp *qp, solver *sv, const ct_qp_warm *warm) {
-  sv->count = 0;
-  for (int k = 0; k < warm->count && k < CT_QP_MAX_ACTIVE; k++)
-    if (warm->rows[k] >= 0 && warm->rows[k] < qp->rows) sv->active[sv->count++] = warm->rows[k];
-  const int wanted = sv->count;
-  int unchanged = 0;
-  if (sv->dense) {
-    unchanged = cached(qp, sv);
-    if (!unchanged) {
-      int rows[CT_QP_DENSE_ACTIVE];
-      for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) rows[k] = sv->active[k];
-      sv->count = 0;
-      for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) {
-        float l[CT_QP_DENSE_ACTIVE];
-        const float kpp = column(qp, sv, rows[k], l);
-        forward(qp->chol, DENSE, sv->count, l);
-        join(qp, sv, rows[k], 0.0f, l, kpp);
-      }
-    }
-    qp->cache_count = -1; /* the factor may change from here on */
-  } else { /* every robot's block, then M, once; a robot whose rows depend loses them */
-    for (int i = 0; i < sv->n; i++) qp->block_count[i] = 0;
-    for (int k = 0; k < wanted; k++) {
-      const int r = sv->active[k], i = qp->robot[r];
-      if (qp->block_count[i] < 3) qp->block_rows[i][qp->block_count[i]++] = r;
-    }
-    for (int i = 0; i < sv->n; i++)
-      if (!block_factor(qp, i)) qp->block_count[i] = 0;
-    if (!coupling_factor(qp, sv)) {
-      for (int i = 0; i < sv->n; i++) qp->block_count[i] = 0;
-      coupling_factor(qp, sv);
-    }
-    sv->count = 0;
-    for (int i = 0; i < sv->n; i++)
-      for (int a = 0; a < qp->block_count[i]; a++) {
-        sv->slot[sv->count] = a;
-        sv->active[sv->count++] = qp->block_rows[i][a];
-      }
-  }
+/* The warm rows' multipliers, making them hold with equality: the most negative dropped, one
+   at a time, until all are >= 0 (the dense factor: its drops are cheap). */
+static void dense_multipliers(ct_qp *qp, solver *sv, int *unchanged) {
   while (sv->count > 0) {
     float b[CT_QP_MAX_ACTIVE];
-    for (int k = 0; k < sv->count; k++) {
-      int r = sv->active[k];
-      b[k] = vdot(qp->normal[r], sv->y[qp->robot[r]]) - qp->bound[r];
-    }
-    multipliers(qp, sv, b);
+    equality_multipliers(qp, sv, b);
     int worst = -1;
     for (int k = 0; k < sv->count; k++) {
       if (b[k] < 0.0f && (worst < 0 || b[k] < b[worst])) worst = k;
       sv->lambda[k] = b[k];
     }
-    if (worst < 0) return unchanged;
+    if (worst < 0) return;
     leave(qp, sv, worst);
-    unchanged = 0;
+    *unchanged = 0;
   }
+}
+
+/* The blocks of the rows in sv->active (at most 3 a robot; a robot whose rows depend loses
+   them, and all do if M is singular), the active rows put in block order. */
+static void block_start(ct_qp *qp, solver *sv) {
+  const int wanted = sv->count;
+  for (int i = 0; i < sv->n; i++) qp->block_count[i] = 0;
+  for (int k = 0; k < wanted; k++) {
+    const int r = sv->active[k], i = qp->robot[r];
+    if (qp->block_count[i] < 3) qp->block_rows[i][qp->block_count[i]++] = r;
+  }
+  for (int i = 0; i < sv->n; i++)
+    if (!block_factor(qp, i)) qp->block_count[i] = 0;
+  if (!coupling_factor(qp, sv)) {
+    for (int i = 0; i < sv->n; i++) qp->block_count[i] = 0;
+    coupling_factor(qp, sv);
+  }
+  sv->count = 0;
+  for (int i = 0; i < sv->n; i++)
+    for (int a = 0; a < qp->block_count[i]; a++) {
+      sv->slot[sv->count] = a;
+      sv->active[sv->count++] = qp->block_rows[i][a];
+    }
+}
+
+/* The warm rows' multipliers with the blocks: every negative one dropped at once and the
+   blocks rebuilt, until all are >= 0; each round's work counts. A start that would pass the
+   work bound starts cold instead (no rows: dual feasible as well). */
+static void block_multipliers(ct_qp *qp, solver *sv, int *work) {
+  for (;;) {
+    block_start(qp, sv);
+    *work += 10 * sv->n + 4 * sv->count;
+    if (sv->count == 0) return;
+    float b[CT_QP_MAX_ACTIVE];
+    equality_multipliers(qp, sv, b);
+    int kept = 0;
+    for (int k = 0; k < sv->count; k++)
+      if (b[k] >= 0.0f) {
+        sv->active[kept] = sv->active[k];
+        sv->lambda[kept++] = b[k];
+      }
+    if (kept == sv->count) return;
+    sv->count = qp->work_limit > 0 && *work > qp->work_limit ? 0 : kept;
+  }
+}
+
+/* The warm rows' factor (the dense one cached, or built row by row, skipping dependent rows;
+   or the blocks) and multipliers: a dual-feasible start. Returns nonzero when the factor is
+   the dense one cached, unchanged. */
+static int warm_start(ct_qp *qp, solver *sv, const ct_qp_warm *warm, int *work) {
+  sv->count = 0;
+  for (int k = 0; k < warm->count && k < CT_QP_MAX_ACTIVE; k++)
+    if (warm->rows[k] >= 0 && warm->rows[k] < qp->rows) sv->active[sv->count++] = warm->rows[k];
+  if (!sv->dense) {
+    block_multipliers(qp, sv, work);
+    return 0;
+  }
+  const int wanted = sv->count;
+  int unchanged = cached(qp, sv);
+  if (!unchanged) {
+    int rows[CT_QP_DENSE_ACTIVE];
+    for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) rows[k] = sv->active[k];
+    sv->count = 0;
+    for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) {
+      float l[CT_QP_DENSE_ACTIVE];
+      const float kpp = column(qp, sv, rows[k], l);
+      forward(qp->chol, DENSE, sv->count, l);
+      join(qp, sv, rows[k], 0.0f, l, kpp);
+    }
+  }
+  qp->cache_count = -1; /* the factor may change from here on */
+  dense_multipliers(qp, sv, &unchanged);
+  *work += 10 * sv->n + 4 * sv->count;
   return unchanged;
 }
 
-/* One solve from the active rows in start; warm (may be NULL) receives the next start. */
-static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_vec3 *mu, int *iterations) {
-  solver sv;
+/* One solve from the active rows in start; warm (may be NULL) receives the next start. *work
+   counts the tick's work so far (updated); with free_row, the first row is added even past the
+   bound, so every tick progresses. */
+static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_vec3 *mu, int *iterations,
+                      int *work, int free_row) {
+  solver *sv = &qp->solver;
   const int n = qp->team_size;
   *iterations = 0;
   if (n < 1 || n > CT_MAX_ROBOTS || qp->rows < 0 || qp->rows > CT_QP_MAX_ROWS) return CT_QP_BAD_INPUT;
-  sv.n = n;
-  sv.dense = n <= CT_QP_DENSE_TEAM;
-  sv.share = 1.0f / (float)n;
-  sv.pending = -1;
-  sv.lambda_pending = 0.0f;
+  sv->n = n;
+  sv->dense = n <= CT_QP_DENSE_TEAM;
+  sv->share = 1.0f / (float)n;
+  sv->pending = -1;
+  sv->lambda_pending = 0.0f;
 
   /* y: the smoothing target moved onto sum mu_i = F by equal shares of the residual */
   if (qp->smoothing != 0.0f) {
     float pull = 2.0f * qp->smoothing / (1.0f + 2.0f * qp->smoothing);
     ct_vec3 residual = qp->force;
     for (int i = 0; i < n; i++) {
-      sv.y[i] = vscale(pull, qp->previous[i]);
-      residual = vsub(residual, sv.y[i]);
+      sv->y[i] = vscale(pull, qp->previous[i]);
+      residual = vsub(residual, sv->y[i]);
     }
-    for (int i = 0; i < n; i++) sv.y[i] = vadd(sv.y[i], vscale(sv.share, residual));
+    for (int i = 0; i < n; i++) sv->y[i] = vadd(sv->y[i], vscale(sv->share, residual));
   } else {
-    const ct_vec3 even = vscale(sv.share, qp->force);
-    for (int i = 0; i < n; i++) sv.y[i] = even;
+    const ct_vec3 even = vscale(sv->share, qp->force);
+    for (int i = 0; i < n; i++) sv->y[i] = even;
   }
 
-  int unchanged = warm_start(qp, &sv, start);
+  int unchanged = warm_start(qp, sv, start, work);
 
   ct_vec3 x[CT_MAX_ROBOTS];
   int status = CT_QP_MAX_ITER;
-  int work = 0, joined = 0; /* rows this solve has added */
+  int joined = 0; /* rows this solve has added */
   while (*iterations < qp->max_iterations) {
-    primal(qp, &sv, x);
-    if (sv.pending < 0) { /* pick the most violated row that is not active */
+    primal(qp, sv, x);
+    if (sv->pending < 0) { /* pick the most violated row that is not active */
       /* an active row holds by construction: what rounding shows of it (large multipliers
          make it 1e-6 N) is not a violation, and picking it would cycle */
-      for (int k = 0; k < sv.count; k++) qp->held[sv.active[k]] = 1;
+      for (int k = 0; k < sv->count; k++) qp->held[sv->active[k]] = 1;
       float worst = qp->tolerance;
       for (int r = 0; r < qp->rows; r++) {
         float v = vdot(qp->normal[r], x[qp->robot[r]]) - qp->bound[r];
-        if (v > worst && !qp->held[r]) { worst = v; sv.pending = r; }
+        if (v > worst && !qp->held[r]) { worst = v; sv->pending = r; }
       }
-      for (int k = 0; k < sv.count; k++) qp->held[sv.active[k]] = 0;
-      if (sv.pending < 0) { status = CT_QP_SOLVED; break; }
+      for (int k = 0; k < sv->count; k++) qp->held[sv->active[k]] = 0;
+      if (sv->pending < 0) { status = CT_QP_SOLVED; break; }
       /* a new row only within the work bound: stopped here, the iterate solves the problem on
          the active rows, and the next solve goes on from them */
-      if (qp->work_limit > 0 && work > qp->work_limit) {
-        sv.pending = -1;
+      if (qp->work_limit > 0 && *work > qp->work_limit && !(free_row && joined == 0)) {
+        sv->pending = -1;
         break;
       }
-      sv.lambda_pending = 0.0f;
+      sv->lambda_pending = 0.0f;
     }
     /* this step: the scan, primal(), relate(), a join or a leave. Past twice the bound, a row
        being added is given up too (its multiplier dropped: what is left is dual feasible),
-       unless it is the solve's first: each solve adds a row, so solves in turn make progress */
-    work += qp->rows + 4 * sv.count + 10 * sv.n;
-    if (qp->work_limit > 0 && work > 2 * qp->work_limit && joined > 0) {
-      sv.pending = -1;
+       unless it is the tick's first: each tick adds a row, so ticks in turn make progress */
+    *work += qp->rows + 4 * sv->count + 10 * sv->n;
+    if (qp->work_limit > 0 && *work > 2 * qp->work_limit && !(free_row && joined == 0)) {
+      sv->pending = -1;
       break;
     }
     (*iterations)++;
-    const int p = sv.pending;
+    const int p = sv->pending;
     float violation = vdot(qp->normal[p], x[qp->robot[p]]) - qp->bound[p];
     float r[CT_QP_MAX_ACTIVE], l[CT_QP_DENSE_ACTIVE], kpp;
-    const float zz = relate(qp, &sv, p, r, l, &kpp);
+    const float zz = relate(qp, sv, p, r, l, &kpp);
     unchanged = 0;
     if (violation <= qp->tolerance) { /* dual steps alone satisfied it: it joins as it is */
-      if (!join(qp, &sv, p, sv.lambda_pending, l, kpp)) {
+      if (!join(qp, sv, p, sv->lambda_pending, l, kpp)) {
         /* it depends on the active rows: they take over its pull, lambda_p P a_p = sum lambda_p r_k P a_k */
-        for (int k = 0; k < sv.count; k++) {
-          const float moved = sv.lambda[k] + sv.lambda_pending * r[k];
-          sv.lambda[k] = moved > 0.0f ? moved : 0.0f;
+        for (int k = 0; k < sv->count; k++) {
+          const float moved = sv->lambda[k] + sv->lambda_pending * r[k];
+          sv->lambda[k] = moved > 0.0f ? moved : 0.0f;
         }
       }
-      sv.pending = -1;
+      sv->pending = -1;
       joined++;
       continue;
     }
@@ -494,20 +516,20 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     float t_primal = zz > DEPENDENT * kpp ? violation / zz : INFINITY;
     float t_dual = INFINITY;
     int leaving = -1;
-    for (int k = 0; k < sv.count; k++)
-      if (r[k] > 0.0f && sv.lambda[k] / r[k] < t_dual) { t_dual = sv.lambda[k] / r[k]; leaving = k; }
+    for (int k = 0; k < sv->count; k++)
+      if (r[k] > 0.0f && sv->lambda[k] / r[k] < t_dual) { t_dual = sv->lambda[k] / r[k]; leaving = k; }
     if (isinf(t_primal) && leaving < 0) { status = CT_QP_INFEASIBLE; break; }
 
     float t = t_primal < t_dual ? t_primal : t_dual;
-    for (int k = 0; k < sv.count; k++) sv.lambda[k] -= t * r[k];
-    sv.lambda_pending += t;
+    for (int k = 0; k < sv->count; k++) sv->lambda[k] -= t * r[k];
+    sv->lambda_pending += t;
     if (t_primal <= t_dual) { /* full step: row p holds and joins the active set */
-      if (!join(qp, &sv, p, sv.lambda_pending, l, kpp)) { status = CT_QP_INFEASIBLE; break; }
-      sv.pending = -1;
+      if (!join(qp, sv, p, sv->lambda_pending, l, kpp)) { status = CT_QP_INFEASIBLE; break; }
+      sv->pending = -1;
       joined++;
     } else { /* partial step: a multiplier reached zero, that row leaves */
-      sv.lambda[leaving] = 0.0f;
-      leave(qp, &sv, leaving);
+      sv->lambda[leaving] = 0.0f;
+      leave(qp, sv, leaving);
     }
   }
   if (status == CT_QP_SOLVED) { /* x is this solution's: the last step's primal() found no violated row */
@@ -524,8 +546,8 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     if (!(fabsf(miss.x) <= limit && fabsf(miss.y) <= limit && fabsf(miss.z) <= limit))
       status = CT_QP_INFEASIBLE;
     const float held = qp->tolerance + 8.0f * FLT_EPSILON * size; /* a row sums 3 terms, not n */
-    for (int k = 0; k < sv.count && status == CT_QP_SOLVED; k++) {
-      const int r = sv.active[k];
+    for (int k = 0; k < sv->count && status == CT_QP_SOLVED; k++) {
+      const int r = sv->active[k];
       const ct_vec3 g = qp->normal[r];
       const float off = vdot(g, x[qp->robot[r]]) - qp->bound[r];
       if (!(off * off <= held * held * vdot(g, g))) status = CT_QP_INFEASIBLE; /* |off| <= held |g| */
@@ -535,14 +557,14 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
   if (status == CT_QP_SOLVED || status == CT_QP_MAX_ITER) {
     /* the next solve starts from this active set and its factor: the solution's or, out of
        steps or work, one it goes on from */
-    if (sv.dense) { /* the blocks are rebuilt at every warm start: O(n) */
-      if (unchanged) qp->cache_count = sv.count;
-      else remember(qp, &sv);
+    if (sv->dense) { /* the blocks are rebuilt at every warm start: O(n) */
+      if (unchanged) qp->cache_count = sv->count;
+      else remember(qp, sv);
     }
-    const int kept = unchanged && start == warm && warm->count == sv.count; /* it holds them already */
+    const int kept = unchanged && start == warm && warm->count == sv->count; /* it holds them already */
     if (warm && !kept) {
-      warm->count = sv.count;
-      for (int k = 0; k < sv.count; k++) warm->rows[k] = sv.active[k];
+      warm->count = sv->count;
+      for (int k = 0; k < sv->count; k++) warm->rows[k] = sv->active[k];
     }
   } else if (warm) {
     warm->count = 0; /* start the next tick cold */
@@ -554,12 +576,14 @@ int ct_qp_solve(ct_qp *qp, ct_qp_warm *warm, ct_vec3 *mu, int *iterations) {
   static const ct_qp_warm cold = {0, {0}};
   const ct_qp_warm *start = warm ? warm : &cold;
   const int warm_started = start->count > 0;
-  int status = solve_from(qp, start, warm, mu, iterations);
+  int work = 0;
+  int status = solve_from(qp, start, warm, mu, iterations, &work, 1);
   if (status == CT_QP_INFEASIBLE && warm_started) {
     /* a warm start carries the rounding of earlier solves in its active set and factor, which
-       can make a feasible problem look infeasible: a cold start decides */
+       can make a feasible problem look infeasible: a cold start decides, within what is left
+       of the work bound (else the next tick starts cold) */
     int more;
-    status = solve_from(qp, &cold, warm, mu, &more);
+    status = solve_from(qp, &cold, warm, mu, &more, &work, 0);
     *iterations += more;
   }
   return status;
