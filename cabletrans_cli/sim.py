@@ -10,8 +10,10 @@ steps in between (zero-order hold, as a real motor driver does). Who commands th
 
 from __future__ import annotations
 
+import gc
 import math
 import time
+from contextlib import contextmanager
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Callable
@@ -133,8 +135,22 @@ def simulate(
     """Run the config, writing the MCAP log; always finalises the log, with how the run ended:
     completed, stopped by a monitor, interrupted (Ctrl-C), terminated (SIGTERM), or failed (an
     exception, raised again once the log is finished)."""
-    with stops():
+    with stops(), fewer_collections():
         return _simulate(config, log_path, progress)
+
+
+@contextmanager
+def fewer_collections():
+    """The garbage collector's youngest generation collected every 20,000 allocations instead
+    of 700. A run allocates short-lived tuples by the million, all freed by reference counting;
+    at the default the collector ran so often that its passes over the older generations took a
+    fifth of a 10-robot run. Cycles are still collected."""
+    before = gc.get_threshold()
+    gc.set_threshold(20_000, 50, 50)
+    try:
+        yield
+    finally:
+        gc.set_threshold(*before)
 
 
 def _simulate(config: TeamConfig, log_path: Path, progress: Callable[[float], None] | None) -> RunResult:

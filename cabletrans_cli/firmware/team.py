@@ -42,6 +42,7 @@ class FirmwareTeam:
         self._stride = _OUTPUT + 3 * n
         self.output_block = ffi.new("double[]", n * self._stride)  # ct_team_update's out
         self._running = [Kind.off] * n
+        self._last_commands = (None, None)  # (references and kinds, what commands() made of them)
         # with sensing: each robot's payload tracker (ct_track, as on board), the payload and
         # team positions each robot knows, when its newest frame arrived
         self._alpha = config.controller.payload_velocity_filter
@@ -120,7 +121,11 @@ class FirmwareTeam:
 
     def commands(self, references: Sequence[Reference | None]) -> tuple[list[int], list[float]]:
         """What ct_team_update takes for these references: each robot's kind (off without a
-        reference) and the references' values (CT_TEAM_REFERENCE per robot)."""
+        reference) and the references' values (CT_TEAM_REFERENCE per robot). The same
+        references as the last call's (a hover's, tick after tick) give the same lists back."""
+        key = (tuple(references), tuple(self._running))
+        if key == self._last_commands[0]:
+            return self._last_commands[1]
         refs: list[float] = []
         kinds = []
         for ref, kind in zip(references, self._running):
@@ -130,6 +135,7 @@ class FirmwareTeam:
             else:
                 refs.extend((*ref.position, *ref.velocity, *ref.acceleration, ref.yaw))
                 kinds.append(_KINDS[kind])
+        self._last_commands = key, (kinds, refs)
         return kinds, refs
 
     def output(self, robot: int, kind: int, out: list[float]) -> ControlOutput:
