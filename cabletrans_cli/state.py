@@ -17,6 +17,8 @@ class RobotState(NamedTuple):
 class PayloadState(NamedTuple):
     position: Vec  # m
     velocity: Vec  # m/s
+    attitude: Quat | None = None  # a rigid payload's, body to world (None: a point mass)
+    body_rate: Vec | None = None  # rad/s, a rigid payload's angular velocity, body frame
 
 
 # The flat layout the C code takes and gives (firmware/host/): 13 values per robot (position,

@@ -169,7 +169,7 @@ class Team:
             q = v.rotate_about(q, (dt * w[0], dt * w[1], dt * w[2]))
             qs.append(q)
             ws.append(w)
-            attitude, rate = _rotate(model, robot, torque, dt)
+            attitude, rate = rotate_robot(model, robot, torque, dt)
             dq = v.cross(w, q)
             robots.append(
                 RobotState(
@@ -188,12 +188,12 @@ class Team:
             acc = v.add(self._g, v.scale(1.0 / model.mass, u))
             vel = v.add(robot.velocity, v.scale(dt, acc))
             pos = v.add(robot.position, v.scale(dt, vel))
-            attitude, rate = _rotate(model, robot, torque, dt)
+            attitude, rate = rotate_robot(model, robot, torque, dt)
             robots.append(RobotState(pos, vel, attitude, rate))
         return State(state.t + dt, tuple(robots))
 
 
-def _rotate(model: RobotModel, robot: RobotState, torque: Vec, dt: float) -> tuple[Quat, Vec]:
+def rotate_robot(model: RobotModel, robot: RobotState, torque: Vec, dt: float) -> tuple[Quat, Vec]:
     """Euler's rotation equation for a diagonal inertia, then the exact attitude update."""
     jx, jy, jz = model.inertia
     wx, wy, wz = robot.body_rate
