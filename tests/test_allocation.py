@@ -499,3 +499,119 @@ def test_a_ring_settles_where_its_hyperplanes_lean_its_cable_forces(n):
                 outward = mu[0] * math.cos(a) + mu[1] * math.sin(a)
                 assert math.atan2(outward, mu[2]) == pytest.approx(lean, abs=1e-5)
                 assert abs(mu[1] * math.cos(a) - mu[0] * math.sin(a)) < 1e-6  # no sideways pull
+
+
+# -- rigid payloads: the seed's Eq. (3) -------------------------------------------------------
+
+
+def rotation_of(q):
+    x, y, z, w = q
+    return np.array([[1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)],
+                     [2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)],
+                     [2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)]])
+
+
+def wrench_of(mu, attachments, attitude):
+    """The force (world) and the moment (body frame) the cable forces exert on the payload."""
+    R = rotation_of(attitude)
+    mu = np.asarray(mu)
+    return mu.sum(axis=0), sum(np.cross(r, R.T @ m) for r, m in zip(attachments, mu))
+
+
+def random_rigid(rng, n):
+    attitude = rng.normal(size=4)
+    attitude /= np.linalg.norm(attitude)
+    attachments = [tuple(rng.uniform(-0.15, 0.15, 3)) for _ in range(n)]
+    force = np.array([rng.uniform(-0.1, 0.1), rng.uniform(-0.1, 0.1), rng.uniform(0.2, 0.6)])
+    moment = rng.uniform(-0.005, 0.005, 3)
+    return tuple(attitude), attachments, tuple(force), tuple(moment)
+
+
+@pytest.mark.parametrize("n", [3, 4, 6])
+def test_rigid_min_norm_exerts_the_wrench_with_the_least_force(n):
+    """Eq. (4): the cable forces exert F_d and M_d (Eq. 3) and are the least-squares smallest
+    such forces: orthogonal to every force split that exerts nothing."""
+    rng = np.random.default_rng(200 + n)
+    for _ in range(20):
+        attitude, attachments, force, moment = random_rigid(rng, n)
+        mu = np.array(MinNorm(n, attachments).allocate(force, (), ORIGIN, moment, attitude).mu)
+        F, M = wrench_of(mu, attachments, attitude)
+        assert np.abs(F - force).max() <= 1e-12 and np.abs(M - np.array(moment)).max() <= 1e-12
+        R = rotation_of(attitude)
+        # the null space of Eq. (3): body-frame splits with no net force or moment
+        P = np.vstack([np.hstack([np.eye(3)] * n),
+                       np.hstack([np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]) for r in attachments])])
+        null = np.linalg.svd(P)[2][6:]
+        body = np.concatenate([R.T @ m for m in mu])
+        assert np.abs(null @ body).max() <= 1e-12
+
+
+def test_a_bar_exerts_the_moments_it_can():
+    """Two attachment points: no moment about the line through them; the allocation exerts the
+    force and the rest of the moment."""
+    attachments = [(-0.1, 0.0, 0.0), (0.1, 0.0, 0.0)]
+    attitude = (0.0, 0.0, math.sin(0.3), math.cos(0.3))
+    force, moment = (0.01, -0.02, 0.3), (0.004, 0.002, -0.001)
+    for allocator in (MinNorm(2, attachments), QpAllocator(2, attachments=attachments)):
+        allocation = allocator.allocate(force, ((0, 0.5, 1), (0, -0.5, 1)), ORIGIN, moment, attitude)
+        assert allocation.status == "solved"
+        F, M = wrench_of(allocation.mu, attachments, attitude)
+        assert np.abs(F - force).max() <= 1e-6
+        assert np.abs(M - (0.0, 0.002, -0.001)).max() <= 1e-6  # the bar's own axis is body x
+
+
+def test_with_every_cable_at_the_centre_the_rigid_allocation_is_the_point_masss():
+    rng = np.random.default_rng(210)
+    centre = [(0.0, 0.0, 0.0)] * 3
+    for _ in range(10):
+        attitude, _, force, _ = random_rigid(rng, 3)
+        positions = tuple(tuple(rng.uniform(-1, 1, 2)) + (1.0,) for _ in range(3))
+        point = QpAllocator(3, auto_hyperplanes=True, safety_angle=0.2).allocate(force, positions, ORIGIN)
+        rigid = QpAllocator(3, auto_hyperplanes=True, safety_angle=0.2, attachments=centre).allocate(
+            force, positions, ORIGIN, (0.0, 0.0, 0.0), attitude)
+        assert point.status == rigid.status == "solved"
+        assert np.abs(np.array(point.mu) - np.array(rigid.mu)).max() <= 1e-6
+        split = MinNorm(3, centre).allocate(force, positions, ORIGIN, (0.0, 0.0, 0.0), attitude).mu
+        assert np.abs(np.array(split) - np.array(force) / 3).max() <= 1e-12
+
+
+@pytest.mark.parametrize("n", [3, 4, 5])
+def test_rigid_qp_matches_quadprog_on_random_feasible_problems(n):
+    """The QP with Eq. (3) as its equality and given hyperplanes (some of them active), against
+    quadprog's dual active-set solve of the same problem in double."""
+    quadprog = pytest.importorskip("quadprog")
+    rng = np.random.default_rng(220 + n)
+    active = compared = 0
+    for _ in range(20):
+        attitude, attachments, force, moment = random_rigid(rng, n)
+        split = np.array(MinNorm(n, attachments).allocate(force, (), ORIGIN, moment, attitude).mu)
+        # one hyperplane per robot through a point short of its min-norm force: it cuts that off
+        planes = []
+        for m in split:
+            normal = rng.normal(size=3)
+            normal /= np.linalg.norm(normal)
+            normal = normal if normal @ m > 0 else -normal
+            planes.append([Hyperplane(tuple(normal), float(-(normal @ m) + 0.02 * np.linalg.norm(m)))])
+        allocation = QpAllocator(n, planes, attachments=attachments).allocate(force, (), ORIGIN, moment, attitude)
+        R = rotation_of(attitude)
+        A_eq = np.vstack([np.hstack([np.eye(3)] * n),
+                          np.hstack([np.array([[0, -r[2], r[1]], [r[2], 0, -r[0]], [-r[1], r[0], 0]]) @ R.T
+                                     for r in attachments])])
+        b_eq = np.concatenate([force, moment])
+        A_ub = np.zeros((n, 3 * n))
+        b_ub = np.zeros(n)
+        for i, (h,) in enumerate(planes):
+            A_ub[i, 3 * i : 3 * i + 3] = h.normal
+            b_ub[i] = -h.offset
+        try:  # quadprog: min 1/2 x^T G x - a^T x s.t. C^T x >= b, the first meq equalities
+            reference = quadprog.solve_qp(np.eye(3 * n), np.zeros(3 * n), np.vstack([A_eq, -A_ub]).T,
+                                          np.concatenate([b_eq, -b_ub]), meq=6)[0]
+        except ValueError:  # quadprog finds it infeasible: nothing to compare with
+            continue
+        compared += 1
+        assert allocation.status == "solved"
+        x = np.array(allocation.mu).ravel()
+        assert np.abs(A_eq @ x - b_eq).max() <= 1e-6 and (A_ub @ x - b_ub).max() <= 1e-6
+        assert np.abs(x - reference).max() <= 1e-5
+        active += int(np.sum(np.abs(A_ub @ reference - b_ub) < 1e-9))
+    assert compared >= 15 and active > 0

@@ -7,24 +7,72 @@ own allocator and applies its own row, so the team needs no coordinator.
 from __future__ import annotations
 
 import math
+from typing import Sequence
 
 import numpy as np
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import AllocationMethod, Hyperplane, TeamConfig
 from cabletrans_cli.control.interface import LAST_FEASIBLE, MIN_NORM, SOLVED, Allocation, fallback_status
-from cabletrans_cli.vec3 import Vec
+from cabletrans_cli.vec3 import Quat, Vec
+
+
+class Wrench:
+    """The seed's Eq. (3) for a rigid payload with cables attached at r_i (body frame):
+    P [R0^T mu_1; ...; R0^T mu_n] = [R0^T F_d; M_d], P = [I ... I; hat(r_1) ... hat(r_n)].
+
+    Where P has not full rank (attachments on one line: no moment about it), the target is
+    taken as its projection onto what the cables can exert."""
+
+    def __init__(self, attachments: Sequence[Vec]):
+        self.attachments = [tuple(float(c) for c in r) for r in attachments]
+        n = len(self.attachments)
+        P = np.zeros((6, 3 * n))
+        for i, r in enumerate(self.attachments):
+            P[:3, 3 * i : 3 * i + 3] = np.eye(3)
+            P[3:, 3 * i : 3 * i + 3] = hat(r)
+        self.pinv = np.linalg.pinv(P)  # P^T (P P^T)^+: the minimum-norm solution's map
+        self.reachable = P @ self.pinv  # the projection onto P's range
+
+    def target(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(R0, the force and the moment the cables can exert closest to (F_d, M_d): world force,
+        body moment)."""
+        R = np.array(v.quat_to_matrix(attitude)).reshape(3, 3)
+        w = self.reachable @ np.concatenate([R.T @ np.asarray(force), np.asarray(moment)])
+        return R, R @ w[:3], w[3:]
+
+    def min_norm(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[Vec, ...]:
+        """Seed Eq. (4): mu_i = R0 (P^+ [R0^T F_d; M_d])_i."""
+        R = np.array(v.quat_to_matrix(attitude)).reshape(3, 3)
+        body = self.pinv @ np.concatenate([R.T @ np.asarray(force), np.asarray(moment)])
+        return tuple(tuple((R @ body[3 * i : 3 * i + 3]).tolist()) for i in range(len(self.attachments)))
+
+    def points(self, payload_position: Vec, attitude: Quat) -> list[Vec]:
+        """The attachment points in the world (m)."""
+        R = v.quat_to_matrix(attitude)
+        return [v.add(payload_position, v.mat_vec(R, r)) for r in self.attachments]
+
+
+def hat(r: Sequence[float]) -> np.ndarray:
+    """The cross-product matrix: hat(r) x = r x x."""
+    return np.array([[0.0, -r[2], r[1]], [r[2], 0.0, -r[0]], [-r[1], r[0], 0.0]])
 
 
 class MinNorm:
-    """Minimum-norm solution of sum_i mu_i = F_d (seed Eq. 4 for a point mass): F_d / n each."""
+    """Minimum-norm allocation (seed Eq. 4): F_d / n each for a point mass; with a rigid
+    payload's attachment points, the minimum-norm solution of Eq. (3)."""
 
     method = AllocationMethod.min_norm.value
 
-    def __init__(self, team_size: int):
+    def __init__(self, team_size: int, attachments: Sequence[Vec] | None = None):
         self.team_size = team_size
+        self.wrench = Wrench(attachments) if attachments is not None else None
 
-    def allocate(self, force: Vec, robot_positions: tuple[Vec, ...], payload_position: Vec) -> Allocation:
+    def allocate(self, force: Vec, robot_positions: tuple[Vec, ...], payload_position: Vec,
+                 moment: Vec | None = None, attitude: Quat | None = None) -> Allocation:
+        """moment (N m, body frame) and attitude (the payload's): a rigid payload's only."""
+        if self.wrench is not None:
+            return Allocation(self.wrench.min_norm(force, moment, attitude), self.method, SOLVED)
         share = v.scale(1.0 / self.team_size, force)
         return Allocation(tuple(share for _ in range(self.team_size)), self.method, SOLVED)
 
@@ -93,7 +141,10 @@ class QpAllocator:
         max_lift: float | None = None,
         tolerance: float = 1e-7,
         max_iterations: int = 4000,
+        attachments: Sequence[Vec] | None = None,
     ):
+        """attachments: a rigid payload's cable attachment points (m, body frame): the equality
+        is then Eq. (3), the force's and the moment's 6 rows; None: a point mass, sum mu_i = F_d."""
         import osqp
         import scipy.sparse as sparse
 
@@ -102,7 +153,8 @@ class QpAllocator:
         self.auto_hyperplanes = auto_hyperplanes
         self.safety_angle = safety_angle
         self.smoothing = smoothing
-        self.min_norm = MinNorm(n)
+        self.min_norm = MinNorm(n, attachments)
+        self.wrench = self.min_norm.wrench
         self.last_feasible: tuple[Vec, ...] | None = None
         self.tolerance = tolerance
 
@@ -111,6 +163,9 @@ class QpAllocator:
         rows: list[tuple[int | None, Vec, float, float]] = [
             (None, axis, 0.0, 0.0) for axis in ((1.0, 0.0, 0.0), (0.0, 1.0, 0.0), (0.0, 0.0, 1.0))
         ]
+        if self.wrench is not None:  # the moment's rows: each robot's coefficients turn with the payload
+            rows += [(None, (1.0, 1.0, 1.0), 0.0, 0.0)] * 3
+        self._equalities = len(rows)
         for i, spaces in enumerate(self.hyperplanes):
             rows += [(i, tuple(h.normal), -math.inf, -h.offset) for h in spaces]
         self._auto_start = len(rows)
@@ -144,7 +199,9 @@ class QpAllocator:
         infinity = osqp.constant("OSQP_INFTY")
         self._lower = np.array([max(r[2], -infinity) for r in rows])
         self._upper = np.array([min(r[3], infinity) for r in rows])
-        self._auto_first_entry = 3 * n * 3 + 3 * sum(len(s) for s in self.hyperplanes)
+        self._auto_first_entry = self._equalities * 3 * n + 3 * sum(len(s) for s in self.hyperplanes)
+        # the moment rows' entries: row 3 + k, robot i, column 3 i + j at entry 9 n + 3 n k + 3 i + j
+        self._moment_slots = self._slot[9 * n : 18 * n] if self.wrench is not None else None
         P = sparse.identity(3 * n, format="csc") * (1.0 + 2.0 * smoothing)
         self._solver = osqp.OSQP()
         self._solver.setup(
@@ -165,18 +222,32 @@ class QpAllocator:
         # (twice the solve's own time at this size).
         self._core = self._solver._solver
 
-    def allocate(self, force: Vec, robot_positions: tuple[Vec, ...], payload_position: Vec) -> Allocation:
+    def allocate(self, force: Vec, robot_positions: tuple[Vec, ...], payload_position: Vec,
+                 moment: Vec | None = None, attitude: Quat | None = None) -> Allocation:
+        """moment (N m, body frame) and attitude (the payload's): a rigid payload's only."""
         lower, upper = self._lower, self._upper
-        lower[:3] = force
-        upper[:3] = force
+        points = [payload_position] * self.n
+        if self.wrench is None:
+            lower[:3] = force
+            upper[:3] = force
+        else:
+            R, reachable_force, reachable_moment = self.wrench.target(force, moment, attitude)
+            lower[:3] = upper[:3] = reachable_force
+            lower[3:6] = upper[3:6] = R @ reachable_moment  # sum (R0 r_i) x mu_i = R0 M_d
+            arms = [R @ np.array(r) for r in self.wrench.attachments]
+            coefficients = np.concatenate([np.concatenate([hat(arm)[k] for arm in arms]) for k in range(3)])
+            self._Ax[self._moment_slots] = coefficients
+            self._dense[3:6] = coefficients.reshape(3, 3 * self.n)
+            points = [tuple(np.add(payload_position, arm).tolist()) for arm in arms]
         q = None
         if self.auto_hyperplanes:
-            directions = tuple(v.normalize(v.sub(p, payload_position)) for p in robot_positions)
+            directions = tuple(v.normalize(v.sub(p, point)) for p, point in zip(robot_positions, points))
             k = self._auto_first_entry
             for row, (i, normal) in enumerate(pair_hyperplanes(directions, force, self.safety_angle), self._auto_start):
                 self._Ax[self._slot[k : k + 3]] = normal
                 self._dense[row, 3 * i : 3 * i + 3] = normal
                 k += 3
+        if self.auto_hyperplanes or self.wrench is not None:
             self._core.update_data_mat(P_x=None, P_i=None, A_x=self._Ax, A_i=None)
         if self.smoothing > 0.0 and self.last_feasible is not None:
             q = -2.0 * self.smoothing * np.array(self.last_feasible).ravel()
@@ -193,7 +264,7 @@ class QpAllocator:
                 return Allocation(mu, self.method, SOLVED, info.iter, info.solve_time * 1e6)
             status = f"violates constraints by {violation:.2g} N"
         fallback = LAST_FEASIBLE if self.last_feasible is not None else MIN_NORM
-        mu = self.last_feasible or self.min_norm.allocate(force, robot_positions, payload_position).mu
+        mu = self.last_feasible or self.min_norm.allocate(force, robot_positions, payload_position, moment, attitude).mu
         return Allocation(mu, self.method, fallback_status(status, fallback), info.iter, info.solve_time * 1e6)
 
     def violation(self, x: np.ndarray) -> float:
