@@ -10,6 +10,7 @@ from typing import Sequence
 from cabletrans_cli.config import Implementation, TeamConfig
 from cabletrans_cli.control.allocation import make_allocator
 from cabletrans_cli.control.cascade import PayloadController
+from cabletrans_cli.control.rigid import RigidPayloadController
 from cabletrans_cli.control.interface import OFF, Controller, ControllerKind, Measurement, TeamOutputs
 from cabletrans_cli.control.lee import LeeController
 from cabletrans_cli.control.track import PayloadTrack
@@ -41,7 +42,7 @@ def payload_controller(config: TeamConfig, index: int) -> Controller:
 
         return FirmwarePayloadController(config, index)
     r = config.robots[index]
-    return PayloadController(
+    arguments = (
         r.index,
         r.model,
         r.cable.length,
@@ -55,6 +56,11 @@ def payload_controller(config: TeamConfig, index: int) -> Controller:
         config.controller.period,
         config.controller.payload_acceleration_filter,
     )
+    body = config.payload.rigid
+    if body is None:
+        return PayloadController(*arguments)
+    return RigidPayloadController(*arguments, attachment=r.attachment, inertia=body.inertia,
+                                  payload_attitude_gains=r.gains.payload_attitude, attitude=body.held_attitude)
 
 
 def controller(config: TeamConfig, index: int, kind: ControllerKind) -> Controller | None:

@@ -53,6 +53,9 @@ def load_config(
 
 def check(config: TeamConfig, source: str, target: Target = Target.sim) -> None:
     """The checks of load_config on a config made otherwise (tests, sweeps)."""
+    rigid_problem = _rigid_payload_problem(config, target)
+    if rigid_problem is not None:
+        raise InputError(f"{source}: {rigid_problem}")
     runs_firmware = config.controller.implementation is Implementation.firmware or (
         target is Target.validate and config.flight is not None
     )
@@ -66,3 +69,19 @@ def check(config: TeamConfig, source: str, target: Target = Target.sim) -> None:
     problem = hover_problem(config)
     if problem is not None:
         raise InputError(f"{source}: {problem}")
+
+
+def _rigid_payload_problem(config: TeamConfig, target: Target) -> str | None:
+    """What cannot run a rigid payload yet: it flies with the Python controllers on the taut
+    model (physics/rigid.py, control/rigid.py), without sensing."""
+    if config.payload is None or config.payload.rigid is None:
+        return None
+    if target in (Target.sitl, Target.fly):
+        return f"payload.type: rigid: `cabletrans {target.value}` does not carry a rigid payload yet (sim does)"
+    if config.controller.implementation is Implementation.firmware:
+        return "controller.implementation: a rigid payload runs with the Python controllers only (the firmware's is to come)"
+    if config.physics is PhysicsModel.hybrid:
+        return "physics: a rigid payload runs on the taut model only (the hybrid physics' is to come)"
+    if config.sensing is not None:
+        return "sensing: a rigid payload's controllers take the true state only (sensing its attitude is to come)"
+    return None

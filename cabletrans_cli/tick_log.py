@@ -66,7 +66,7 @@ class TickLogger:
     def _sample(self, t_ns, payload, robots, reference, outputs, forces) -> None:
         log = self.log
         if payload is not None:
-            log.payload_state(t_ns, payload.position, payload.velocity)
+            log.payload_state(t_ns, payload.position, payload.velocity, payload.attitude, payload.body_rate)
         if reference is not None:
             log.payload_reference(t_ns, reference.position, reference.velocity, reference.acceleration)
         for i, (robot, (command, allocation)) in enumerate(zip(robots, outputs)):

@@ -183,3 +183,11 @@ def matrix_to_quat(m: Mat) -> Quat:
     if q[3] < 0.0:
         q = (-q[0], -q[1], -q[2], -q[3])
     return q
+
+
+def quat_from_euler(roll: float, pitch: float, yaw: float) -> Quat:
+    """The attitude R = Rz(yaw) Ry(pitch) Rx(roll) (rad) as a quaternion (x, y, z, w)."""
+    cr, sr = math.cos(0.5 * roll), math.sin(0.5 * roll)
+    cp, sp = math.cos(0.5 * pitch), math.sin(0.5 * pitch)
+    cy, sy = math.cos(0.5 * yaw), math.sin(0.5 * yaw)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy, cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)

@@ -1,7 +1,7 @@
 """The rigid payload's cascade (control/rigid.py) in closed loop on the rigid-body physics
-(physics/rigid.py), with the Python controllers: a plate held at a tilted attitude settles where
-an independent solution of its QP says, the cascade reduces to the point mass's, and a bar short
-against its cables makes min-norm's robots collide while the QP keeps them apart."""
+(physics/rigid.py), with the Python controllers: the shipped plate experiment settles at its
+tilted attitude where an independent solution of its QP says, the cascade reduces to the point
+mass's, and the shipped bar experiments: min-norm's robots collide, the QP keeps them apart."""
 
 import math
 from pathlib import Path
@@ -11,15 +11,18 @@ import pytest
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import AttitudeGains
-from cabletrans_cli.control.allocation import MinNorm, QpAllocator, pair_hyperplanes
+from cabletrans_cli.control.allocation import QpAllocator, pair_hyperplanes
 from cabletrans_cli.control.cascade import PayloadController
 from cabletrans_cli.control.interface import Measurement
 from cabletrans_cli.control.rigid import RigidPayloadController
 from cabletrans_cli.control.trajectory import Hover
 from cabletrans_cli.inputs import load_config
+from cabletrans_cli.log import read_log
+from cabletrans_cli.outcome import Outcome
 from cabletrans_cli.model import CF21
 from cabletrans_cli.physics.rigid import RigidTeam
 from cabletrans_cli.physics.taut import Team
+from cabletrans_cli.sim import simulate
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
 GRAVITY = 9.81
@@ -32,29 +35,26 @@ def roll(angle):
 
 
 class Setup:
-    """n robots on 1 m cables, from_vertical (deg) and outward, under a payload whose cables are
+    """n robots on 1 m cables, 35 deg from vertical and outward, under a payload whose cables are
     attached evenly on a circle of `radius` in its body xy-plane (a disk's inertia)."""
 
-    def __init__(self, n, radius, mass, from_vertical=35.0):
+    def __init__(self, n, radius, mass):
         self.n, self.mass = n, mass
         self.attachments = [(radius * math.cos(2 * math.pi * i / n), radius * math.sin(2 * math.pi * i / n), 0.0)
                             for i in range(n)]
         self.inertia = (mass * radius**2 / 4, 0, 0, 0, mass * radius**2 / 4, 0, 0, 0, mass * radius**2 / 2)
-        s, c = math.sin(math.radians(from_vertical)), math.cos(math.radians(from_vertical))
+        s, c = math.sin(math.radians(35.0)), math.cos(math.radians(35.0))
         self.directions = [(-s * math.cos(2 * math.pi * i / n), -s * math.sin(2 * math.pi * i / n), -c)
                            for i in range(n)]
         self.gains = load_config(EXPERIMENTS / "three_cf_figure8_qp.yaml").robots[0].gains
 
-    def allocator(self, method, attachments):
-        if method == "min_norm":
-            return MinNorm(self.n, attachments)
+    def allocator(self, attachments):
         return QpAllocator(self.n, auto_hyperplanes=True, safety_angle=SAFETY, attachments=attachments)
 
-    def rigid(self, method, attitude=v.IDENTITY_QUAT, attachments=None):
-        attachments = self.attachments if attachments is None else attachments
+    def rigid(self, attitude, attachments):
         team = RigidTeam([CF21] * self.n, self.mass, self.inertia, attachments, [1.0] * self.n)
         controllers = [
-            RigidPayloadController(i, CF21, 1.0, self.mass, self.allocator(method, attachments), self.gains.payload,
+            RigidPayloadController(i, CF21, 1.0, self.mass, self.allocator(attachments), self.gains.payload,
                                    self.gains.cable, self.gains.attitude, "reference", GRAVITY, DT * SUBSTEPS,
                                    attachment=attachments[i], inertia=self.inertia, attitude=attitude,
                                    payload_attitude_gains=AttitudeGains((0.004,) * 3, (0.0012,) * 3))
@@ -80,41 +80,53 @@ def attitude_error(attitude, target):
     return math.degrees(math.acos(min(1.0, (np.trace(Rr.T @ R) - 1.0) / 2.0)))
 
 
-def closest(state):
-    robots = state.robots
-    return min(np.linalg.norm(np.subtract(a.position, b.position)) for k, a in enumerate(robots) for b in robots[k + 1:])
+def series(log, topic, field):
+    return np.array([m[field] for _, m in log.messages(topic)])
 
 
-def test_a_plate_held_tilted_settles_at_the_qps_own_solution():
-    """Three robots hold a 30 g plate rolled 10 deg: its attitude error settles below 1 deg, and
-    the settled cable forces are an independent solution of the same QP (Eq. (3) with the weight
-    and no moment, the pairs' hyperplanes of the settled cables) to 1e-4 N, the robots hanging
-    along them."""
+def test_the_plate_held_tilted_settles_at_the_qps_own_solution(tmp_path):
+    """experiments/plate_hover_qp.yaml: three robots hold a 30 g plate rolled 10 deg. Its attitude
+    error settles below 1 deg, and the settled cable forces are an independent solution of the
+    same QP (Eq. (3) with the weight and no moment, the pairs' hyperplanes of the settled cables)
+    to 1e-4 N, the robots hanging along them."""
     quadprog = pytest.importorskip("quadprog")
-    # the cables start near where the QP's hyperplanes lean them at hover: atan(tan(safety) /
-    # sin(60 deg)), 6.6 deg (docs/spec.md, "Rings of robots"), so the formation settles quickly
-    plate = Setup(3, 0.15, 0.03, from_vertical=7.0)
-    target = roll(math.radians(10.0))
-    ticks = fly(*plate.rigid("qp", attitude=target), seconds=8.0)
-    state = ticks[-1][0]
-    assert attitude_error(ticks[0][0].payload.attitude, target) > 9.0
-    assert attitude_error(state.payload.attitude, target) < 1.0
-    assert np.linalg.norm(state.payload.position) < 0.005
-    assert all(o.allocation.status == "solved" for _, outs, _ in ticks for o in outs)
-    assert min(min(f.tensions) for _, _, f in ticks) > 0.0  # taut throughout
+    config = load_config(EXPERIMENTS / "plate_hover_qp.yaml", duration=8.0)
+    result = simulate(config, tmp_path / "plate.mcap")
+    assert result.status is Outcome.completed and result.qp_failures == 0 and not result.collisions
+    log = read_log(tmp_path / "plate.mcap")
+    target = config.payload.rigid.held_attitude
+    attitudes = series(log, "/payload/state", "orientation")
+    assert attitude_error(attitudes[0], target) > 9.0
+    assert attitude_error(attitudes[-1], target) < 1.0
+    assert np.linalg.norm(series(log, "/payload/state", "position")[-1]) < 0.005
+    names = config.robot_names
+    tensions = np.array([series(log, f"/robots/{r}/cable", "tension") for r in names])  # robot, sample
+    assert tensions.min() > 0.0  # taut throughout
     # the cable forces on the payload, averaged over the last swing of the cables as pendulums
-    # (2 s: what is left of that swing, a few 1e-4 N, averages out), and the QP solved
-    # independently on the settled state
-    swing = ticks[-round(2.0 / (DT * SUBSTEPS)):]
-    cables = np.mean([[-t * np.array(q) for t, q in zip(f.tensions, s.cable_directions)] for s, _, f in swing], axis=0)
-    R = np.array(v.quat_to_matrix(state.payload.attitude)).reshape(3, 3)
-    points = [np.array(state.payload.position) + R @ np.array(r) for r in plate.attachments]
-    weight = np.array([0.0, 0.0, plate.mass * GRAVITY])
-    directions = tuple(tuple((np.array(robot.position) - p) / np.linalg.norm(np.array(robot.position) - p))
-                       for robot, p in zip(state.robots, points))
-    rows = pair_hyperplanes(directions, tuple(weight), SAFETY)
-    n = plate.n
-    hat = [np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]]) for a in (R @ np.array(r) for r in plate.attachments)]
+    # (2 s at the log's 100 Hz: what is left of that swing, a few 1e-4 N, averages out), and the
+    # QP solved independently on the settled state
+    swing = slice(-round(2.0 * config.log_rate), None)
+    positions = series(log, "/payload/state", "position")
+    robots = np.array([series(log, f"/robots/{r}/state", "position") for r in names])
+    R = np.array(v.quat_to_matrix(tuple(attitudes[-1]))).reshape(3, 3)
+    p0 = series(log, "/payload/state", "position")[-1]
+    points = [p0 + R @ np.array(r.attachment) for r in config.robots]
+    cables = []
+    for i, r in enumerate(config.robots):
+        pulls = []
+        for k in range(len(tensions[i]))[swing]:
+            Rk = np.array(v.quat_to_matrix(tuple(attitudes[k]))).reshape(3, 3)
+            point = positions[k] + Rk @ np.array(r.attachment)
+            q = (point - robots[i, k]) / np.linalg.norm(point - robots[i, k])  # robot -> attachment
+            pulls.append(-tensions[i, k] * q)
+        cables.append(np.mean(pulls, axis=0))
+    cables = np.array(cables)
+    weight = np.array([0.0, 0.0, config.payload.mass * config.gravity])
+    directions = tuple(tuple((robots[i, -1] - p) / np.linalg.norm(robots[i, -1] - p)) for i, p in enumerate(points))
+    rows = pair_hyperplanes(directions, tuple(weight), config.controller.qp.safety_angle)
+    n = len(names)
+    hat = [np.array([[0, -a[2], a[1]], [a[2], 0, -a[0]], [-a[1], a[0], 0]])
+           for a in (R @ np.array(r.attachment) for r in config.robots)]
     A_eq = np.vstack([np.hstack([np.eye(3)] * n), np.hstack(hat)])
     A_ub = np.zeros((len(rows), 3 * n))
     for k, (i, normal) in enumerate(rows):
@@ -124,8 +136,8 @@ def test_a_plate_held_tilted_settles_at_the_qps_own_solution():
     assert np.abs(cables.ravel() - solution).max() <= 1e-4
     assert np.abs(cables.sum(axis=0) - weight).max() <= 1e-4  # and they carry the weight
     # each robot hangs where its cable pulls: along its force, a cable's length from its point
-    for robot, p, mu in zip(state.robots, points, solution.reshape(n, 3)):
-        assert np.abs(np.array(robot.position) - (p + mu / np.linalg.norm(mu))).max() <= 2e-3
+    for i, (p, mu) in enumerate(zip(points, solution.reshape(n, 3))):
+        assert np.abs(robots[i, -1] - (p + mu / np.linalg.norm(mu))).max() <= 2e-3
 
 
 def test_with_every_cable_at_the_centre_the_rigid_cascade_flies_the_point_masss():
@@ -133,9 +145,9 @@ def test_with_every_cable_at_the_centre_the_rigid_cascade_flies_the_point_masss(
     cascade on the point-mass model moves them (1e-6 m over 2 s), with the QP."""
     setup = Setup(3, 0.15, 0.03)
     centre = [(0.0, 0.0, 0.0)] * 3
-    rigid = fly(*setup.rigid("qp", attitude=roll(0.2), attachments=centre), seconds=2.0)
+    rigid = fly(*setup.rigid(roll(0.2), centre), seconds=2.0)
     team = Team([CF21] * 3, GRAVITY, setup.mass, [1.0] * 3)
-    controllers = [PayloadController(i, CF21, 1.0, setup.mass, setup.allocator("qp", None), setup.gains.payload,
+    controllers = [PayloadController(i, CF21, 1.0, setup.mass, setup.allocator(None), setup.gains.payload,
                                      setup.gains.cable, setup.gains.attitude, "reference", GRAVITY, DT * SUBSTEPS)
                    for i in range(3)]
     point = fly(team, team.initial_state((0.0, 0.0, 0.0), (0.0, 0.0, 0.0), setup.directions), controllers, 2.0)
@@ -145,15 +157,16 @@ def test_with_every_cable_at_the_centre_the_rigid_cascade_flies_the_point_masss(
             assert np.abs(np.subtract(ra.position, rb.position)).max() <= 1e-6
 
 
-def test_a_bar_short_against_its_cables_min_norm_collides_and_the_qp_keeps_them_apart():
-    """Two robots carry a 6 cm bar on 1 m cables: min-norm draws their cables parallel, so the
-    robots end as close as the attachment points, inside the collision distance (0.1 m); the QP's
-    hyperplanes keep them more than twice that apart, and both hold the bar where it is."""
-    bar = Setup(2, 0.03, 0.02)
-    distances = {}
-    for method in ("min_norm", "qp"):
-        ticks = fly(*bar.rigid(method), seconds=4.0)
-        distances[method] = min(closest(state) for state, _, _ in ticks)
-        assert np.linalg.norm(ticks[-1][0].payload.position) < 0.005
-    assert distances["min_norm"] < 0.1
-    assert distances["qp"] > 0.2
+@pytest.mark.parametrize("kind", ["baseline", "qp"])
+def test_a_bar_short_against_its_cables_min_norm_collides_and_the_qp_keeps_them_apart(kind, tmp_path):
+    """experiments/bar_hover_*.yaml: two robots carry a 6 cm bar on 1 m cables. Min-norm draws
+    their cables parallel, so the robots end as close as the attachment points, inside the
+    collision distance (0.1 m); the QP's hyperplanes keep them more than twice that apart. Both
+    hold the bar where it is."""
+    config = load_config(EXPERIMENTS / f"bar_hover_{kind}.yaml", duration=4.0)
+    result = simulate(config, tmp_path / "bar.mcap")
+    assert result.status is Outcome.completed and result.final_payload_error < 0.005
+    if kind == "baseline":
+        assert result.collisions and result.min_distance < 0.1
+    else:
+        assert not result.collisions and result.min_distance > 0.2 and result.qp_failures == 0

@@ -5,9 +5,11 @@ import json
 import math
 import os
 
+import numpy as np
 import pytest
 import yaml
 
+from cabletrans_cli.config import resolve
 from cabletrans_cli.errors import InputError
 from cabletrans_cli.spec import (
     CSV_COLUMNS,
@@ -597,3 +599,78 @@ def test_validation_and_the_run_read_a_csv_alike(tmp_path):
     with pytest.raises(InputError) as info:
         load_config(csv_spec(tmp_path, quoted))
     assert str(info.value).endswith("reference.file: traj.csv line 3: t is not a number (got '0.5\\n1')")
+
+
+# -- rigid payloads ----------------------------------------------------------------------------
+
+
+def rigid_dict():
+    data = seed_dict()
+    data["payload"].update(type="rigid", inertia=[1e-4, 1e-4, 2e-4], attitude=[0, 0, 90])
+    data["robots"][0]["attachment"] = [0.0, 0.05, 0.0]
+    data["robots"][1]["attachment"] = [0.0, -0.05, 0.0]
+    return data
+
+
+def test_a_rigid_payload_resolves_its_body_and_hangs_the_robots_from_its_attachment_points():
+    config = resolve(parse_spec(yaml.safe_dump(rigid_dict()), source="x.yaml"))
+    body = config.payload.rigid
+    assert body.inertia == (1e-4, 0.0, 0.0, 0.0, 1e-4, 0.0, 0.0, 0.0, 2e-4)
+    assert body.attitude == pytest.approx((0.0, 0.0, math.sin(math.pi / 4), math.cos(math.pi / 4)))
+    assert body.held_attitude == (0.0, 0.0, 0.0, 1.0)  # the reference's payload_attitude: level
+    cf1, cf2 = config.robots
+    # the payload starts turned 90 deg about z: body +y points along world -x
+    assert cf1.attachment == (0.0, 0.05, 0.0)
+    point = np.array([-0.05, 0.0, 0.0])
+    assert np.allclose(cf1.formation, point - 1.0 * np.array(cf1.cable.direction), atol=1e-12)
+    assert np.allclose(cf2.formation, -point - 1.0 * np.array(cf2.cable.direction), atol=1e-12)
+    # the attitude loop's default: 5 rad/s, damping 0.7 on each principal moment
+    gains = cf1.gains.payload_attitude
+    assert gains.kr == pytest.approx((25e-4, 25e-4, 50e-4)) and gains.komega == pytest.approx((7e-4, 7e-4, 14e-4))
+    assert resolve(parse_spec(SEED, source="x.yaml")).payload.rigid is None  # the point mass stays the default
+
+
+@pytest.mark.parametrize(
+    "mutate, expected",
+    [
+        (_drop(["payload", "inertia"]), "x.yaml: payload.inertia: required for a rigid payload"),
+        (_set(["payload", "inertia"], [1e-4, 0.0, 1e-4]), "x.yaml: payload.inertia[1]: must be greater than 0 (got 0)"),
+        (_set(["payload", "type"], "plate"), "x.yaml: payload.type: expected one of: point, rigid (got 'plate')"),
+        (_set(["robots", 0, "attachment"], [0.0, "a", 0.0]), "x.yaml: robots[0].attachment[1]: expected a number"),
+    ],
+)
+def test_bad_rigid_payload_fields_are_named(mutate, expected):
+    data = rigid_dict()
+    mutate(data)
+    assert error_of(data).startswith(expected)
+
+
+def test_rigid_payload_fields_are_refused_on_a_point_mass():
+    data = seed_dict()
+    data["payload"]["inertia"] = [1e-4, 1e-4, 2e-4]
+    assert error_of(data) == "x.yaml: payload.inertia: only for a rigid payload (payload.type: rigid)"
+    data = seed_dict()
+    data["robots"][1]["attachment"] = [0.0, 0.0, 0.0]
+    assert error_of(data) == "x.yaml: robots[1].attachment: only with a rigid payload (payload.type: rigid)"
+
+
+@pytest.mark.parametrize(
+    "change, target, expected",
+    [
+        ({"controller": {"implementation": "firmware"}}, "sim", "controller.implementation: a rigid payload runs with the Python controllers only"),
+        ({"physics": "hybrid"}, "sim", "physics: a rigid payload runs on the taut model only"),
+        ({}, "sitl", "payload.type: rigid: `cabletrans sitl` does not carry a rigid payload yet"),
+        ({}, "fly", "payload.type: rigid: `cabletrans fly` does not carry a rigid payload yet"),
+    ],
+)
+def test_what_cannot_carry_a_rigid_payload_yet_says_so(change, target, expected, tmp_path):
+    from cabletrans_cli.inputs import Target, load_config
+
+    data = rigid_dict()
+    for key, value in change.items():
+        data[key] = {**data.get(key, {}), **value} if isinstance(value, dict) else value
+    path = tmp_path / "rigid.yaml"
+    path.write_text(yaml.safe_dump(data))
+    with pytest.raises(InputError) as info:
+        load_config(path, Target(target))
+    assert str(info.value).startswith(f"{path}: {expected}")

@@ -28,18 +28,24 @@ from cabletrans_cli.config.types import (
     PositionGains,
     QpSettings,
     ReferenceConfig,
+    RigidBody,
     RobotConfig,
     Saturation,
     TeamConfig,
     WaypointsReference,
 )
 from cabletrans_cli.errors import InputError
+from cabletrans_cli import vec3 as v
 from cabletrans_cli.model import RobotModel
 from cabletrans_cli.spec import Experiment, MocapBodies, MocapConfig, load_csv_trajectory
+from cabletrans_cli.vec3 import Quat
 
 # the payload's packed-position id and mocap body when the spec has no flight section
 DEFAULT_PAYLOAD_ID = MocapConfig.model_fields["payload_id"].default
 DEFAULT_PAYLOAD_BODY = MocapBodies().payload
+# a rigid payload's attitude loop when the spec gives no gains: its bandwidth and damping
+PAYLOAD_ATTITUDE_BANDWIDTH = 5.0  # rad/s
+PAYLOAD_ATTITUDE_DAMPING = 0.7
 
 
 def resolve(exp: Experiment, source: str = "spec") -> TeamConfig:
@@ -61,6 +67,7 @@ def resolve(exp: Experiment, source: str = "spec") -> TeamConfig:
             hyperplanes=tuple(Hyperplane(tuple(h.normal), h.offset) for h in r.hyperplanes),
             gains=gains,
             formation=tuple(point),
+            attachment=tuple(r.attachment) if r.attachment is not None else (0.0, 0.0, 0.0),
         )
         for i, (r, start, point) in enumerate(zip(exp.robots, exp.start_positions(), exp.formation()))
     )
@@ -74,6 +81,7 @@ def resolve(exp: Experiment, source: str = "spec") -> TeamConfig:
             packed_id=mocap.payload_id if mocap is not None else DEFAULT_PAYLOAD_ID,
             mocap_body=mocap.bodies.payload if mocap is not None else DEFAULT_PAYLOAD_BODY,
             radius=exp.payload.radius,
+            rigid=_rigid_body(exp),
         )
     return TeamConfig(
         name=exp.name,
@@ -128,6 +136,32 @@ def _sensing(exp: Experiment) -> SensingSettings | None:
     )
 
 
+def _attitude(rpy_degrees) -> Quat:
+    return v.quat_from_euler(*(math.radians(a) for a in rpy_degrees))
+
+
+def _rigid_body(exp: Experiment) -> RigidBody | None:
+    p = exp.payload
+    if p.type != "rigid":
+        return None
+    jx, jy, jz = p.inertia
+    return RigidBody((jx, 0.0, 0.0, 0.0, jy, 0.0, 0.0, 0.0, jz), _attitude(p.attitude), tuple(p.angular_velocity),
+                     _attitude(exp.reference.payload_attitude))
+
+
+def _payload_attitude_gains(exp: Experiment) -> AttitudeGains | None:
+    """A rigid payload's attitude loop: the spec's gains, else 5 rad/s with damping 0.7 on each
+    principal axis (kR = J w^2, kW = 2 0.7 J w)."""
+    p = exp.payload
+    if p is None or p.type != "rigid":
+        return None
+    given = exp.controller.gains.payload_attitude
+    if given is not None:
+        return AttitudeGains(tuple(given.kr), tuple(given.komega))
+    w = PAYLOAD_ATTITUDE_BANDWIDTH
+    return AttitudeGains(tuple(j * w * w for j in p.inertia), tuple(2.0 * PAYLOAD_ATTITUDE_DAMPING * j * w for j in p.inertia))
+
+
 def packed_id(uri: str | None, index: int) -> int:
     """The id packed external positions use: the last byte of a radio address, else index + 1."""
     uri = uri or ""
@@ -147,6 +181,7 @@ def _gains(exp: Experiment) -> Gains:
         cable=CableGains(tuple(g.cable.kq), tuple(g.cable.kw)),
         position=PositionGains(tuple(g.position.kp), tuple(g.position.kd), tuple(g.position.ki)),
         attitude=AttitudeGains(tuple(g.attitude.kr), tuple(g.attitude.komega)),
+        payload_attitude=_payload_attitude_gains(exp),
     )
 
 

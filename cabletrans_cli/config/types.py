@@ -15,7 +15,7 @@ from pathlib import Path
 from typing import Literal, NamedTuple, Optional, Union
 
 from cabletrans_cli.model import CONTACT_HALF_SIZE, GROUND_TOLERANCE, RobotModel
-from cabletrans_cli.vec3 import Vec
+from cabletrans_cli.vec3 import Mat, Quat, Vec
 
 
 class Implementation(str, Enum):
@@ -90,6 +90,7 @@ class Gains:
     cable: CableGains
     position: PositionGains  # the single-robot position loop
     attitude: AttitudeGains
+    payload_attitude: Optional[AttitudeGains] = None  # a rigid payload's attitude loop
 
 
 # ---------------------------------------------------------------------------------------------
@@ -124,6 +125,18 @@ class RobotConfig:
     # m, its point of the start formation: on its taut cable above the payload's start (the
     # takeoff flies there); without a payload, its start position
     formation: Optional[Vec] = None
+    attachment: Vec = (0.0, 0.0, 0.0)  # m, where its cable meets a rigid payload (body frame)
+
+
+@dataclass(frozen=True)
+class RigidBody:
+    """A rigid payload's body (payload.type: rigid): the cables meet it at each robot's
+    `attachment` (RobotConfig)."""
+
+    inertia: Mat  # kg m^2, body frame, row-major
+    attitude: Quat  # body to world, at the start
+    body_rate: Vec  # rad/s, body frame, at the start
+    held_attitude: Quat  # what the payload's attitude loop holds (reference.payload_attitude)
 
 
 @dataclass(frozen=True)
@@ -134,6 +147,7 @@ class PayloadConfig:
     packed_id: int  # id of its packed external positions (flight.mocap.payload_id)
     mocap_body: str  # its rigid body in the motion-capture system
     radius: float = 0.02  # m, the sphere it is for contact (physics: hybrid)
+    rigid: Optional[RigidBody] = None  # None: a point mass
 
 
 @dataclass(frozen=True)

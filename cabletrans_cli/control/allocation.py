@@ -276,8 +276,10 @@ class QpAllocator:
 def make_allocator(config: TeamConfig):
     """A fresh allocator for one robot's controller instance."""
     n = len(config.robots)
+    rigid = config.payload is not None and config.payload.rigid is not None
+    attachments = [r.attachment for r in config.robots] if rigid else None
     if config.controller.allocation is AllocationMethod.min_norm:
-        return MinNorm(n)
+        return MinNorm(n, attachments)
     qp = config.controller.qp
     return QpAllocator(
         n,
@@ -289,6 +291,7 @@ def make_allocator(config: TeamConfig):
         max_lift=qp.max_lift,
         tolerance=qp.tolerance,
         max_iterations=qp.max_iterations,
+        attachments=attachments,
     )
 
 
@@ -311,7 +314,9 @@ def hover_problem(config: TeamConfig) -> str | None:
             f"weight of {weight:.4g} N"
         )
     positions = tuple(r.formation for r in config.robots)
-    allocation = make_allocator(config).allocate((0.0, 0.0, weight), positions, config.payload.position)
+    rigid = config.payload.rigid
+    allocation = make_allocator(config).allocate((0.0, 0.0, weight), positions, config.payload.position,
+                                                 *((v.ZERO, rigid.attitude) if rigid is not None else ()))
     if allocation.status == SOLVED:
         return None
     if allocation.status.startswith("maximum iterations"):

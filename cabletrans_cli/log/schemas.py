@@ -38,7 +38,8 @@ def _number(description: str) -> dict:
     return {**_NUMBER, "description": description}
 
 
-def _object(title: str, description: str, properties: dict, required: bool = True) -> dict:
+def _object(title: str, description: str, properties: dict, required: bool | list[str] = True) -> dict:
+    """required: every property (True), none (False), or the ones named."""
     schema = {
         "$schema": JSON_SCHEMA_DRAFT,
         "title": title,
@@ -47,18 +48,21 @@ def _object(title: str, description: str, properties: dict, required: bool = Tru
         "properties": properties,
     }
     if required:
-        schema["required"] = list(properties)
+        schema["required"] = list(properties) if required is True else list(required)
     return schema
 
 
 SCHEMAS: dict[str, dict] = {
     "cabletrans.PayloadState": _object(
         "cabletrans.PayloadState",
-        "Measured (sim: true) payload state, world frame.",
+        "Measured (sim: true) payload state, world frame; a rigid payload's attitude and body rates too.",
         {
             "position": _vector(3, "Payload position [x, y, z], m."),
             "velocity": _vector(3, "Payload velocity [x, y, z], m/s."),
+            "orientation": _vector(4, "A rigid payload's attitude quaternion [x, y, z, w], body to world."),
+            "angular_velocity": _vector(3, "A rigid payload's body rates [p, q, r] in its body frame, rad/s."),
         },
+        required=["position", "velocity"],
     ),
     "cabletrans.PayloadReference": _object(
         "cabletrans.PayloadReference",

@@ -186,12 +186,13 @@ class LogWriter:
 
     # -- topics ---------------------------------------------------------------------------
 
-    def payload_state(self, t_ns: int, position, velocity) -> None:
-        self._add(
-            self._ch_payload_state,
-            t_ns,
-            _dumps({"position": position, "velocity": velocity}, _default, _OPT),
-        )
+    def payload_state(self, t_ns: int, position, velocity, orientation=None, angular_velocity=None) -> None:
+        """orientation (quaternion, body to world) and angular_velocity (rad/s, body frame): a
+        rigid payload's."""
+        message = {"position": position, "velocity": velocity}
+        if orientation is not None:
+            message["orientation"], message["angular_velocity"] = orientation, angular_velocity
+        self._add(self._ch_payload_state, t_ns, _dumps(message, _default, _OPT))
 
     def payload_reference(self, t_ns: int, position, velocity, acceleration) -> None:
         self._add(

@@ -26,6 +26,7 @@ from typing import Sequence
 import numpy as np
 
 from cabletrans_cli import vec3 as v
+from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.model import RobotModel
 from cabletrans_cli.physics.motors import Motors
 from cabletrans_cli.physics.state import State
@@ -54,6 +55,20 @@ class RigidTeam(Team):
             raise ValueError("a rigid payload needs one attachment point per robot")
         self.inertia = np.array(inertia, dtype=float).reshape(3, 3)
         self.attachments = [tuple(float(c) for c in r) for r in attachments]
+
+    @classmethod
+    def from_config(cls, config: TeamConfig) -> tuple["RigidTeam", State]:
+        """The team of a config whose payload is rigid, and its initial state (cables taut and at
+        rest relative to the payload, robots level)."""
+        body = config.payload.rigid
+        models = [r.model for r in config.robots]
+        team = cls(models, config.payload.mass, body.inertia, [r.attachment for r in config.robots],
+                   [r.cable.length for r in config.robots], config.gravity,
+                   Motors(models, config.motors.time_constant))
+        state = team.initial_state(config.payload.position, config.payload.velocity,
+                                   [r.cable.direction for r in config.robots],
+                                   payload_attitude=body.attitude, payload_body_rate=body.body_rate)
+        return team, state
 
     def attachment_points(self, payload: PayloadState) -> list[Vec]:
         """Where each cable meets the payload (m, world)."""

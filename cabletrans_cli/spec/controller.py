@@ -50,11 +50,18 @@ class AttitudeGains(Model):
     komega: Gains3(100.0) = (0.001, 0.001, 0.002)  # N m s/rad
 
 
+class PayloadAttitudeGains(Model):
+    kr: Gains3(100.0)  # N m/rad
+    komega: Gains3(100.0)  # N m s/rad
+
+
 class Gains(Model):
     payload: PayloadGains = PayloadGains()
     cable: CableGains = CableGains()
     position: PositionGains = PositionGains()
     attitude: AttitudeGains = AttitudeGains()
+    # a rigid payload's attitude loop; null: 5 rad/s with damping 0.7 on its principal inertia
+    payload_attitude: Optional[PayloadAttitudeGains] = None
 
 
 class QpConfig(Model):

@@ -92,6 +92,8 @@ class Experiment(Model):
                     )
             if self.payload is None and robot.cable is not None:
                 raise Problem("not allowed without a payload", f"robots[{i}].cable")
+            if robot.attachment is not None and (self.payload is None or self.payload.type != "rigid"):
+                raise Problem("only with a rigid payload (payload.type: rigid)", f"robots[{i}].attachment")
         self._starts_above_ground()
         if self.sensing is not None:
             every = self.control_rate / self.sensing.mocap.rate
@@ -160,15 +162,23 @@ class Experiment(Model):
         return round((1.0 / self.control_rate) / self.physics_step)
 
     def formation(self) -> tuple[Vec, ...]:
-        """Each robot's point of the start formation (m): on its taut cable above the payload's
-        start, or (without a payload) where it starts."""
+        """Each robot's point of the start formation (m): on its taut cable above its attachment
+        point at the payload's start, or (without a payload) where it starts."""
         if self.payload is None:
             return tuple(r.position for r in self.robots)  # type: ignore[misc]
-        p0 = self.payload.position
         return tuple(
-            tuple(p - r.cable.length * q for p, q in zip(p0, r.cable.direction))  # type: ignore
+            tuple(p - r.cable.length * q for p, q in zip(self.attachment_point(r), r.cable.direction))  # type: ignore
             for r in self.robots
         )
+
+    def attachment_point(self, robot: Robot) -> Vec:
+        """Where the robot's cable meets the payload at the start (m): the payload's centre, or a
+        rigid payload's point robot.attachment, turned by its start attitude."""
+        p0 = self.payload.position  # type: ignore[union-attr]
+        if robot.attachment is None:
+            return p0
+        arm = rotate_rpy(self.payload.attitude, robot.attachment)  # type: ignore[union-attr]
+        return tuple(p + a for p, a in zip(p0, arm))
 
     def start_positions(self) -> tuple[Vec, ...]:
         """Where each robot starts (m): as given, else its point of the start formation."""
@@ -185,3 +195,14 @@ class Experiment(Model):
         return yaml.dump(
             data, Dumper=Dumper, sort_keys=False, default_flow_style=None, allow_unicode=True
         )
+
+
+def rotate_rpy(rpy_degrees: Vec, vector: Vec) -> Vec:
+    """vector turned by roll, pitch, yaw (deg; R = Rz(yaw) Ry(pitch) Rx(roll))."""
+    roll, pitch, yaw = (math.radians(a) for a in rpy_degrees)
+    x, y, z = vector
+    # roll about x, pitch about y, yaw about z, in turn
+    y, z = y * math.cos(roll) - z * math.sin(roll), y * math.sin(roll) + z * math.cos(roll)
+    x, z = x * math.cos(pitch) + z * math.sin(pitch), -x * math.sin(pitch) + z * math.cos(pitch)
+    x, y = x * math.cos(yaw) - y * math.sin(yaw), x * math.sin(yaw) + y * math.cos(yaw)
+    return (x, y, z)

@@ -23,6 +23,7 @@ from cabletrans_cli.spec.fields import (
     Position3,
     Problem,
     Seconds,
+    Triple,
     show,
     nonempty_text,
     ZERO,
@@ -47,6 +48,8 @@ class HoverReference(Model):
     type: Literal["hover"]
     position: Position3 = ZERO  # m
     yaw: Angle = 0.0  # rad
+    # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
+    payload_attitude: Triple(-360.0, 360.0) = ZERO
 
 
 class Waypoint(Model):
@@ -58,6 +61,8 @@ class WaypointsReference(Model):
     type: Literal["waypoints"]
     waypoints: tuple[Waypoint, ...]
     yaw: Angle = 0.0  # rad
+    # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
+    payload_attitude: Triple(-360.0, 360.0) = ZERO
 
     @field_validator("waypoints")
     @classmethod
@@ -85,6 +90,8 @@ class Figure8Reference(Model):
     period: Number(0.01, MAX_TIME, above=0.0) = 8.0  # s
     ramp: Seconds = 2.0  # s, smooth start
     yaw: Angle = 0.0  # rad
+    # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
+    payload_attitude: Triple(-360.0, 360.0) = ZERO
 
 
 def _read_csv(path: Path) -> list[tuple[float, ...]]:
@@ -153,6 +160,8 @@ class CsvReference(Model):
     # absolute after validation; relative paths are taken from the spec file's folder
     file: Annotated[Path, BeforeValidator(nonempty_text)]
     yaw: Angle = 0.0  # rad
+    # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
+    payload_attitude: Triple(-360.0, 360.0) = ZERO
 
     @field_validator("file")
     @classmethod

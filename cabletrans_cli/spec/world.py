@@ -44,6 +44,21 @@ class Payload(Model):
     position: Position3 = ZERO  # m, at the start (on the ground or hanging from the start formation)
     velocity: Velocity3 = ZERO  # m/s
     radius: Number(1e-3, 1.0, above=0.0) = 0.02  # m, the sphere it is for contact (physics: hybrid)
+    # point: a point mass; rigid: a rigid body, its cables attached at the robots' `attachment`
+    type: Annotated[Literal["point", "rigid"], choice("point", "rigid")] = "point"
+    inertia: Optional[Triple(1e-12, 100.0, above=0.0)] = None  # kg m^2, principal, body x y z (rigid: required)
+    attitude: Triple(-360.0, 360.0) = ZERO  # deg, roll, pitch, yaw (z-y-x) at the start (rigid)
+    angular_velocity: Triple(-100.0, 100.0) = ZERO  # rad/s, body frame, at the start (rigid)
+
+    @model_validator(mode="after")
+    def _rigid_fields(self) -> "Payload":
+        if self.type == "rigid" and self.inertia is None:
+            raise Problem("required for a rigid payload", "inertia")
+        if self.type == "point":
+            for name, default in (("inertia", None), ("attitude", ZERO), ("angular_velocity", ZERO)):
+                if getattr(self, name) != default:
+                    raise Problem("only for a rigid payload (payload.type: rigid)", name)
+        return self
 
 
 class Motors(Model):
@@ -145,3 +160,5 @@ class Robot(Model):
     # hyperplanes on this robot's cable force, used by `allocation: qp` (with either setting
     # of controller.qp.hyperplanes)
     hyperplanes: tuple[Hyperplane, ...] = ()
+    # m, where its cable meets a rigid payload, in the payload's body frame (default its centre)
+    attachment: Optional[Position3] = None
