@@ -22,6 +22,8 @@ from cabletrans_cli.outcome import Outcome
 from cabletrans_cli.model import CF21
 from cabletrans_cli.physics.rigid import RigidTeam
 from cabletrans_cli.physics.taut import Team
+from cabletrans_cli.report.frames import load_run
+from cabletrans_cli.report.metrics import NotAvailable, run_metrics
 from cabletrans_cli.sim import simulate
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
@@ -170,3 +172,18 @@ def test_a_bar_short_against_its_cables_min_norm_collides_and_the_qp_keeps_them_
         assert result.collisions and result.min_distance < 0.1
     else:
         assert not result.collisions and result.min_distance > 0.2 and result.qp_failures == 0
+
+
+def test_the_report_measures_a_rigid_payloads_attitude_and_its_cables_from_their_points(tmp_path):
+    """The plate's attitude error (from 10 deg at the start), and its cables' angles from their
+    attachment points: about the QP's 6.6 deg lean; from the plate's centre they would look
+    more than 10 deg out. A point mass has no attitude error to report."""
+    config = load_config(EXPERIMENTS / "plate_hover_qp.yaml", duration=6.0)
+    simulate(config, tmp_path / "plate.mcap")
+    metrics = run_metrics(load_run(tmp_path / "plate.mcap"), settle=4.0)
+    assert metrics["attitude_error_final_deg"] < 1.0
+    assert metrics["attitude_error_final_deg"] <= metrics["attitude_error_settled_deg"] < 10.0
+    assert 5.5 < metrics["cable_angle_settled_deg"] < 8.0
+    point = load_config(EXPERIMENTS / "paper_hover_qp.yaml", duration=0.5)
+    simulate(point, tmp_path / "point.mcap")
+    assert isinstance(run_metrics(load_run(tmp_path / "point.mcap"))["attitude_error_final_deg"], NotAvailable)

@@ -1,7 +1,7 @@
 """MCAP logs -> one tidy pandas DataFrame per topic family, time `t` in seconds.
 
 Frames (columns; units as in docs/log-format.md):
-  payload     t, x, y, z, vx, vy, vz
+  payload     t, x, y, z, vx, vy, vz (a rigid payload's: and qx, qy, qz, qw)
   reference   t, x, y, z, vx, vy, vz, ax, ay, az
   state       t, robot, x, y, z, vx, vy, vz, qx, qy, qz, qw, wx, wy, wz
   command     t, robot, thrust, tau_x, tau_y, tau_z, f1, f2, f3, f4, mu_x, mu_y, mu_z
@@ -268,6 +268,14 @@ def _position_velocity(msgs: list[dict]) -> dict:
     return {**_columns(XYZ, _vectors(msgs, "position", 3)), **_columns(VELOCITY, _vectors(msgs, "velocity", 3))}
 
 
+def _payload_columns(msgs: list[dict]) -> dict:
+    """Position and velocity, and a rigid payload's attitude (qx .. qw) where it is logged."""
+    columns = _position_velocity(msgs)
+    if any("orientation" in m for m in msgs[:1]):
+        columns.update(_columns(("qx", "qy", "qz", "qw"), _vectors(msgs, "orientation", 4)))
+    return columns
+
+
 def _reference_columns(msgs: list[dict]) -> dict:
     return {**_position_velocity(msgs), **_columns(("ax", "ay", "az"), _vectors(msgs, "acceleration", 3))}
 
@@ -355,7 +363,7 @@ def load_run(path: str | Path) -> Run:
     events = _topic_frame(log, EVENTS, notes, _event_columns)
     window = _window(log.metadata.get("mode"), events, notes)
     frames = {
-        "payload": _topic_frame(log, PAYLOAD_STATE, notes, _position_velocity),
+        "payload": _topic_frame(log, PAYLOAD_STATE, notes, _payload_columns),
         "reference": _topic_frame(log, PAYLOAD_REFERENCE, notes, _reference_columns),
         "state": _robots_frame(log, robots, notes, "state", _state_columns),
         "command": _robots_frame(log, robots, notes, "command", _command_columns),

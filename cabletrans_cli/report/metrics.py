@@ -70,6 +70,11 @@ METRICS: tuple[Metric, ...] = (
            "Largest |position - reference| from the settling time on."),
     Metric("error_final_cm", "final error", "cm", "sig", "tracking",
            "|position - reference| at the last logged sample."),
+    Metric("attitude_error_settled_deg", "settled attitude error", "deg", ".2f", "tracking",
+           "A rigid payload's largest angle from the attitude it holds (reference.payload_attitude) "
+           "from the settling time on."),
+    Metric("attitude_error_final_deg", "final attitude error", "deg", ".2f", "tracking",
+           "A rigid payload's angle from the attitude it holds at the last logged sample."),
     Metric("min_distance_m", "min robot distance", "m", ".3f", "safety",
            "Smallest distance between two robot centres over the run."),
     Metric("closest_pair", "closest approach", "", "text", "safety", "The pair and time of that distance."),
@@ -266,15 +271,43 @@ def pair_distances(run: Run) -> tuple[np.ndarray, list[tuple[str, str]], np.ndar
 
 @_cached("cables")
 def cable_angles(run: Run) -> tuple[np.ndarray, list[str], np.ndarray] | None:
-    """(t, robots, angle of each cable from vertical [R, T] in deg); None without payload."""
+    """(t, robots, angle of each cable from vertical [R, T] in deg); None without payload. A
+    rigid payload's cables run from their attachment points."""
     pos, payload = positions(run), payload_positions(run)
     if pos is None or payload is None:
         return None
     t, ip, iq = np.intersect1d(pos[0], payload[0], return_indices=True)
-    d = pos[2][:, ip, :] - payload[1][iq][None, :, :]
+    points = np.broadcast_to(payload[1][iq][None, :, :], (len(pos[1]), len(iq), 3))
+    rotations = payload_rotations(run)
+    if rotations is not None and run.config is not None:
+        attachments = {r.name: np.array(r.attachment) for r in run.config.robots}
+        arms = np.stack([rotations[iq] @ attachments[name] for name in pos[1]])
+        points = points + arms
+    d = pos[2][:, ip, :] - points
     with np.errstate(invalid="ignore", divide="ignore"):
         cos = d[..., 2] / np.linalg.norm(d, axis=2)
     return t, pos[1], np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+
+
+def payload_rotations(run: Run) -> np.ndarray | None:
+    """A rigid payload's attitude at each of payload_positions' samples, [T, 3, 3] (body to
+    world); None for a point mass."""
+    frame = run.frames.get("payload")
+    if frame is None or "qw" not in frame or run.config is None or run.config.payload is None \
+            or run.config.payload.rigid is None:
+        return None
+    q = _latest(frame)[["qx", "qy", "qz", "qw"]].to_numpy(dtype=float)
+    return rotation_matrices(q / np.linalg.norm(q, axis=1, keepdims=True))
+
+
+def rotation_matrices(q: np.ndarray) -> np.ndarray:
+    """[T, 3, 3] rotations of [T, 4] unit quaternions (x, y, z, w)."""
+    x, y, z, w = q.T
+    return np.stack([
+        np.stack([1 - 2 * (y * y + z * z), 2 * (x * y - z * w), 2 * (x * z + y * w)], axis=-1),
+        np.stack([2 * (x * y + z * w), 1 - 2 * (x * x + z * z), 2 * (y * z - x * w)], axis=-1),
+        np.stack([2 * (x * z - y * w), 2 * (y * z + x * w), 1 - 2 * (x * x + y * y)], axis=-1),
+    ], axis=1)
 
 
 @_cached("mu")
@@ -334,8 +367,8 @@ def run_metrics(run: Run, settle: float = DEFAULT_SETTLE) -> dict:
     m["status"] = _status(run)
     m["duration_s"] = run.end_time
     failed = None
-    for group in (lambda: _tracking(run, settle), lambda: _safety(run, settle), lambda: _constraints(run, settle),
-                  lambda: _effort(run), lambda: _sensing(run), lambda: _qp(run)):
+    for group in (lambda: _tracking(run, settle), lambda: _attitude(run, settle), lambda: _safety(run, settle),
+                  lambda: _constraints(run, settle), lambda: _effort(run), lambda: _sensing(run), lambda: _qp(run)):
         try:
             m.update(group())
         except Exception as exc:  # noqa: BLE001 - a log no metric foresaw: its group is n/a, the report goes on
@@ -376,6 +409,20 @@ def _tracking(run: Run, settle: float) -> dict:
         out["error_rms_settled_cm"] = out["error_max_settled_cm"] = _too_short(settle)
     out["error_final_cm"] = 100 * float(e[-1])
     return out
+
+
+def _attitude(run: Run, settle: float) -> dict:
+    keys = ("attitude_error_settled_deg", "attitude_error_final_deg")
+    rotations = payload_rotations(run)
+    if rotations is None:
+        return dict.fromkeys(keys, NotAvailable("not a rigid payload"))
+    t = _latest(run.frames["payload"])["t"].to_numpy()
+    held = rotation_matrices(np.array([run.config.payload.rigid.held_attitude]))[0]
+    cos = (np.einsum("ij,tij->t", held, rotations) - 1.0) / 2.0  # (trace(R_r^T R) - 1) / 2
+    angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
+    after = angle[t >= settle]
+    return {"attitude_error_settled_deg": float(after.max()) if len(after) else _too_short(settle),
+            "attitude_error_final_deg": float(angle[-1])}
 
 
 def _too_short(settle: float) -> NotAvailable:
