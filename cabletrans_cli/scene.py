@@ -5,7 +5,9 @@ Everything is in the frame "world" (m). What is drawn:
     touch exactly when the robots collide), an arrow along its body z axis whose length grows
     with the commanded thrust (full length = 4 * max_motor_force), its cable to the payload
     and its name;
-  * the payload (grey sphere) and the reference (small green sphere);
+  * the payload (grey sphere) and the reference (small green sphere); a rigid payload also its
+    shape through its cables' attachment points (a bar, or a translucent plate), turning with
+    it, and each cable then runs to its attachment point;
   * each robot's given hyperplanes, as translucent squares through the payload: the QP keeps
     the robot's cable force, and so its cable, on the side the normal points away from.
     Offsets are not drawn (they are in N, the plane is drawn in m); automatic hyperplanes
@@ -139,6 +141,15 @@ def plane_square(center: Sequence[float], normal: Sequence[float], size: float) 
     ]
 
 
+def _rotate(q: Sequence[float], v: Sequence[float]) -> tuple[float, float, float]:
+    """v turned by the unit quaternion q = [x, y, z, w]."""
+    x, y, z, w = q
+    # v + 2 w (u x v) + 2 u x (u x v), u = (x, y, z)
+    cx, cy, cz = y * v[2] - z * v[1], z * v[0] - x * v[2], x * v[1] - y * v[0]
+    dx, dy, dz = y * cz - z * cy, z * cx - x * cz, x * cy - y * cx
+    return (v[0] + 2 * (w * cx + dx), v[1] + 2 * (w * cy + dy), v[2] + 2 * (w * cz + dz))
+
+
 def _unit(v: Sequence[float]) -> tuple[float, float, float]:
     norm = math.sqrt(v[0] * v[0] + v[1] * v[1] + v[2] * v[2])
     return (v[0] / norm, v[1] / norm, v[2] / norm)
@@ -156,9 +167,11 @@ class SceneBuilder:
         cable_lengths: Sequence[float] | None = None,
         hyperplanes: Sequence[Sequence[Sequence[float]]] | None = None,
         ground: float | None = None,
+        attachments: Sequence[Sequence[float]] | None = None,
     ):
         """hyperplanes[i]: normals of robot i's hyperplanes (drawn only with a payload);
-        ground: the ground plane's height (m), where contacts are marked."""
+        ground: the ground plane's height (m), where contacts are marked; attachments: a rigid
+        payload's, robot by robot (m, its body frame)."""
         self.robots = list(robots)
         self.collision_distance = collision_distance
         self.max_thrust = list(max_thrust)
@@ -176,6 +189,8 @@ class SceneBuilder:
         self._reference = color((0.1, 0.75, 0.2), 0.6)
         self._white = color((1.0, 1.0, 1.0))
         self._ids = [f"robot/{name}" for name in self.robots]
+        self.attachments = [tuple(a) for a in attachments] if attachments is not None else None
+        self._shape = self._rigid_shape() if self.attachments is not None else None
         # the squares move with the payload only: drawn at its pose, their corners are fixed
         self._triangles, self._edges = [], []
         for i, normals in enumerate(hyperplanes or ()):
@@ -197,6 +212,8 @@ class SceneBuilder:
             cable_lengths=[r.cable.length if r.cable is not None else 1.0 for r in config.robots],
             hyperplanes=[[h.normal for h in r.hyperplanes] if given else [] for r in config.robots],
             ground=config.ground_height,
+            attachments=[r.attachment for r in config.robots]
+            if config.payload is not None and config.payload.rigid is not None else None,
         )
 
     def update(
@@ -209,16 +226,21 @@ class SceneBuilder:
         reference: Sequence[float] | None,
         taut: Sequence[bool] | None = None,
         grounded: Sequence[str] = (),
+        payload_attitude: Sequence[float] | None = None,
     ) -> dict:
         """The SceneUpdate at time t_ns (ns): positions in m, attitudes [x, y, z, w], thrusts in
         N; taut[i]: robot i's cable pulls (a slack one is drawn thin and pale); grounded: the
-        bodies (robot names, "payload") touching the ground, marked where they touch it."""
+        bodies (robot names, "payload") touching the ground, marked where they touch it;
+        payload_attitude: a rigid payload's [x, y, z, w]."""
         stamp = {"sec": t_ns // 1_000_000_000, "nsec": t_ns % 1_000_000_000}
         entities = []
         d = self.collision_distance
         size = {"x": d, "y": d, "z": d}
         # shared position dicts: each point is rounded once however many primitives use it
         at_payload = _xyz(payload) if payload is not None else None
+        rigid = self._shape is not None and payload is not None and payload_attitude is not None
+        points = [_xyz([c + d for c, d in zip(payload, _rotate(payload_attitude, a))]) for a in self.attachments] \
+            if rigid else [at_payload] * len(self.robots)
         for i, (name, p, q, thrust) in enumerate(zip(self.robots, robots, attitudes, thrusts)):
             at = _xyz(p)
             share = min(max(thrust / self.max_thrust[i], 0.0), 1.0)
@@ -242,13 +264,19 @@ class SceneBuilder:
             lines = _NONE
             if at_payload is not None:
                 if taut is None or taut[i]:
-                    lines = [_line([at, at_payload], CABLE_THICKNESS, self._cable)]
+                    lines = [_line([at, points[i]], CABLE_THICKNESS, self._cable)]
                 else:
-                    lines = [_line([at, at_payload], 0.5 * CABLE_THICKNESS, self._slack)]
+                    lines = [_line([at, points[i]], 0.5 * CABLE_THICKNESS, self._slack)]
             entities.append(
                 _entity(stamp, self._ids[i], spheres=[sphere], arrows=[arrow], lines=lines, texts=[label])
             )
-        if payload is not None:
+        if rigid:
+            pose = {"position": at_payload, "orientation": dict(zip("xyzw", payload_attitude))}
+            lines, triangles = self._shape
+            entities.append(_entity(stamp, "payload", spheres=[_sphere(payload, 0.5 * PAYLOAD_DIAMETER, self._payload)],
+                                    lines=[{**line, "pose": pose} for line in lines],
+                                    triangles=[{**t, "pose": pose} for t in triangles]))
+        elif payload is not None:
             entities.append(_entity(stamp, "payload", spheres=[_sphere(payload, PAYLOAD_DIAMETER, self._payload)]))
             if self._triangles:
                 entities.append(self._hyperplanes(stamp, payload))
@@ -264,6 +292,18 @@ class SceneBuilder:
                      for b in grounded if b in where]
             entities.append(_entity(stamp, "ground_contacts", spheres=marks))
         return {"deletions": _NONE, "entities": entities}
+
+    def _rigid_shape(self) -> tuple[list[dict], list[dict]]:
+        """A rigid payload's outline through its attachment points, in its body frame (drawn at
+        its pose): a bar between two, a closed outline and a translucent fan over three or more."""
+        corners = [_xyz(a) for a in self.attachments]
+        if len(corners) < 2:
+            return [], []
+        if len(corners) == 2:
+            return [_line(corners, 2.5 * CABLE_THICKNESS, self._payload)], []
+        fan = [p for k in range(1, len(corners) - 1) for p in (corners[0], corners[k], corners[k + 1])]
+        triangles = [{"points": fan, "color": color((0.35, 0.35, 0.35), 0.45), "colors": _NONE, "indices": _NONE}]
+        return [_line(corners, CABLE_THICKNESS, self._payload, LINE_LOOP)], triangles
 
     def _hyperplanes(self, stamp: dict, payload: Sequence[float]) -> dict:
         pose = _pose(payload)

@@ -59,6 +59,7 @@ class TickLogger:
                     reference.position if reference is not None else None,
                     taut,
                     grounded,
+                    payload.attitude if payload is not None else None,
                 ),
             )
         return sampled

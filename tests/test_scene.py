@@ -310,3 +310,37 @@ def test_slack_cables_are_drawn_pale_and_ground_contacts_are_marked():
     marks = entities["ground_contacts"]["spheres"]
     assert sorted((m["pose"]["position"]["x"], m["pose"]["position"]["y"], m["pose"]["position"]["z"]) for m in marks) == [
         (0.0, 0.0, 0.0), (0.0, 0.35, 0.0)]
+
+
+def test_a_rigid_payload_is_drawn_through_its_attachment_points_and_its_cables_end_there(tmp_path, published):
+    """The plate experiment: each cable runs from its robot to its attachment point (where the
+    logged pose puts it, a cable's length away), and the plate's outline through those points is
+    drawn at the payload's logged pose; the scenes validate against Foxglove's schema."""
+    from cabletrans_cli.inputs import load_config
+    from cabletrans_cli.sim import simulate
+
+    config = load_config(Path(__file__).resolve().parent.parent / "experiments" / "plate_hover_qp.yaml", duration=1.0)
+    simulate(config, tmp_path / "plate.mcap")
+    log = read_log(tmp_path / "plate.mcap")
+    payload = dict(log.messages("/payload/state"))
+    states = {r.name: dict(log.messages(f"/robots/{r.name}/state")) for r in config.robots}
+    validator = jsonschema.Draft202012Validator(published)
+    checked = 0
+    for t, message in log.messages(SCENE):
+        assert not list(validator.iter_errors(message))
+        if t not in payload:
+            continue
+        checked += 1
+        entities = _entities(message)
+        p0, q0 = np.array(payload[t]["position"]), payload[t]["orientation"]
+        shape = entities["payload"]
+        assert shape["lines"][0]["pose"]["orientation"] == pytest.approx(dict(zip("xyzw", q0)))
+        corners = [_xyz(p) for p in shape["lines"][0]["points"]]
+        assert np.allclose(corners, [r.attachment for r in config.robots], atol=1e-5)  # body frame
+        for robot in config.robots:
+            cable = entities[f"robot/{robot.name}"]["lines"][0]["points"]
+            point = p0 + _rotate(q0, robot.attachment)
+            assert np.allclose(_xyz(cable[0]), states[robot.name][t]["position"], atol=1e-5)
+            assert np.allclose(_xyz(cable[1]), point, atol=1e-5)
+            assert np.linalg.norm(_xyz(cable[0]) - _xyz(cable[1])) == pytest.approx(robot.cable.length, abs=1e-4)
+    assert checked >= 3
