@@ -23,7 +23,7 @@ from cabletrans_cli.model import CF21
 from cabletrans_cli.physics.rigid import RigidTeam
 from cabletrans_cli.physics.taut import Team
 from cabletrans_cli.report.frames import load_run
-from cabletrans_cli.report.metrics import NotAvailable, run_metrics
+from cabletrans_cli.report.metrics import NotAvailable, robot_table, run_metrics
 from cabletrans_cli.sim import simulate
 
 EXPERIMENTS = Path(__file__).resolve().parent.parent / "experiments"
@@ -184,6 +184,10 @@ def test_the_report_measures_a_rigid_payloads_attitude_and_its_cables_from_their
     assert metrics["attitude_error_final_deg"] < 1.0
     assert metrics["attitude_error_final_deg"] <= metrics["attitude_error_settled_deg"] < 10.0
     assert 5.5 < metrics["cable_angle_settled_deg"] < 8.0
+    # the plate's corners share its weight: a third each, together all of it
+    shares = robot_table(load_run(tmp_path / "plate.mcap"), settle=4.0)["load_share_max_pct"]
+    assert sum(shares) == pytest.approx(100.0, abs=0.5) and max(shares) == pytest.approx(100 / 3, abs=1.0)
+    assert metrics["load_share_max_pct"] == pytest.approx(max(shares))
     point = load_config(EXPERIMENTS / "paper_hover_qp.yaml", duration=0.5)
     simulate(point, tmp_path / "point.mcap")
     assert isinstance(run_metrics(load_run(tmp_path / "point.mcap"))["attitude_error_final_deg"], NotAvailable)

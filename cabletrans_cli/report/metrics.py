@@ -70,10 +70,10 @@ METRICS: tuple[Metric, ...] = (
            "Largest |position - reference| from the settling time on."),
     Metric("error_final_cm", "final error", "cm", "sig", "tracking",
            "|position - reference| at the last logged sample."),
-    Metric("attitude_error_settled_deg", "settled attitude error", "deg", ".2f", "tracking",
+    Metric("attitude_error_settled_deg", "settled attitude error", "deg", ".2f", "attitude",
            "A rigid payload's largest angle from the attitude it holds (reference.payload_attitude) "
            "from the settling time on."),
-    Metric("attitude_error_final_deg", "final attitude error", "deg", ".2f", "tracking",
+    Metric("attitude_error_final_deg", "final attitude error", "deg", ".2f", "attitude",
            "A rigid payload's angle from the attitude it holds at the last logged sample."),
     Metric("min_distance_m", "min robot distance", "m", ".3f", "safety",
            "Smallest distance between two robot centres over the run."),
@@ -98,6 +98,9 @@ METRICS: tuple[Metric, ...] = (
            "Mean angle between each cable (payload to robot) and +z from the settling time on."),
     Metric("cable_angle_max_deg", "max cable angle", "deg", ".1f", "constraints",
            "Largest cable angle from vertical over the run."),
+    Metric("load_share_max_pct", "largest load share", "%", ".1f", "constraints",
+           "The largest share of the payload's weight one robot's allocated cable force holds up "
+           "(its vertical component), mean from the settling time on."),
     Metric("thrust_peak_n", "thrust peak", "N", ".3f", "effort",
            "Largest collective thrust the motors of any robot produced (logs without /robots/<r>/actuation: commanded)."),
     Metric("thrust_limit_n", "thrust limit", "N", ".3f", "effort",
@@ -127,6 +130,7 @@ ROBOT_COLUMNS: tuple[Metric, ...] = tuple(
         ("min_distance_m", "min distance to another robot"),
         ("cable_angle_settled_deg", "mean cable angle after settling"),
         ("cable_angle_max_deg", "max cable angle"),
+        ("load_share_max_pct", "load share after settling"),
         ("violation_max_mn", "max hyperplane violation"),
         ("thrust_peak_n", "thrust peak"),
         ("saturation_pct", "time at motor saturation"),
@@ -485,7 +489,24 @@ def _constraints(run: Run, settle: float) -> dict:
         out["cable_angle_max_deg"] = float(np.nanmax(angles))
         after = angles[:, t >= settle]
         out["cable_angle_settled_deg"] = float(np.nanmean(after)) if after.size else _too_short(settle)
+    shares = load_shares(run, settle)
+    out["load_share_max_pct"] = max(shares.values()) if isinstance(shares, dict) and shares else (
+        shares if isinstance(shares, NotAvailable) else NotAvailable("no allocated cable forces"))
     return out
+
+
+def load_shares(run: Run, settle: float) -> dict[str, float] | NotAvailable:
+    """robot -> % of the payload's weight its allocated cable force holds up (vertical part),
+    mean from the settling time on."""
+    if run.config is None or run.config.payload is None:
+        return NotAvailable(NO_CONFIG if run.config is None else "no payload")
+    weight = run.config.payload.mass * run.config.gravity
+    out = {}
+    for robot, (t, mu) in allocated_forces(run).items():
+        after = mu[t >= settle, 2]
+        if len(after):
+            out[robot] = 100.0 * float(np.nanmean(after)) / weight
+    return out if out else _too_short(settle)
 
 
 def _separation(run: Run):
@@ -610,6 +631,10 @@ def robot_table(run: Run, settle: float = DEFAULT_SETTLE) -> pd.DataFrame:
             after = a[t >= settle]
             if len(after):
                 rows[r]["cable_angle_settled_deg"] = float(np.nanmean(after))
+    shares = load_shares(run, settle)
+    if isinstance(shares, dict):
+        for r, share in shares.items():
+            rows[r]["load_share_max_pct"] = share
     v = violations(run)
     if not isinstance(v, NotAvailable):
         for r, (_, values) in v.items():

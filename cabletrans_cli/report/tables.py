@@ -16,7 +16,8 @@ def _unit(metric: Metric) -> str:
     return f" ({metric.unit})" if metric.unit else ""
 
 
-OPTIONAL_GROUPS = ("sensing",)  # shown only when a run has them (a spec's sensing section)
+# shown only when a run has them: a spec's sensing section, a rigid payload
+OPTIONAL_GROUPS = ("attitude", "sensing")
 
 
 def comparison_rows(report) -> list[tuple[Metric, list[str], list[bool]]]:
