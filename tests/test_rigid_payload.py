@@ -231,3 +231,29 @@ def test_with_every_cable_at_the_centre_the_payload_is_the_point_mass():
     turned = R @ rigid.inertia @ np.array(state.payload.body_rate)
     assert np.abs(turned - momentum).max() <= 0.01 * np.linalg.norm(momentum)  # first order in dt
     assert math.isfinite(state.t) and state.t == pytest.approx(2.0)
+
+
+@pytest.mark.parametrize("lag", [0.0, 0.03])
+def test_the_c_step_is_the_python_models(lag):
+    """firmware/host/taut_step.c steps a rigid payload as RigidTeam does (its 6 x 6 system by
+    Cholesky instead of LU: the same to rounding), over random states and motor commands, with
+    ideal and lagging motors: 1e-12 after 20 steps."""
+    from cabletrans_cli.physics.taut_native import NativeTeam
+
+    rng = np.random.default_rng(90)
+    for _ in range(20):
+        python, state, _ = random_team(rng, int(rng.integers(1, 6)), attached=True)
+        python.motors = Motors(python.robots, lag)
+        native = NativeTeam(python, 1e-3)
+        commands = [tuple(rng.uniform(0.0, 0.1, 4)) for _ in python.robots]
+        a, b = state, state
+        for _ in range(10):
+            a, fa = python.step(a, commands, 1e-3, 2)
+            b, fb = native.step(b, commands, 1e-3, 2)
+        for x, y in ((a.payload.position, b.payload.position), (a.payload.velocity, b.payload.velocity),
+                     (a.payload.attitude, b.payload.attitude), (a.payload.body_rate, b.payload.body_rate)):
+            assert np.abs(np.subtract(x, y)).max() <= 1e-12 * max(1.0, np.abs(x).max())
+        for ra, rb in zip(a.robots, b.robots):
+            for x, y in zip(ra, rb):
+                assert np.abs(np.subtract(x, y)).max() <= 1e-12 * max(1.0, np.abs(x).max())
+        assert np.abs(np.subtract(fa.tensions, fb.tensions)).max() <= 1e-12 * max(1.0, np.abs(fa.tensions).max())

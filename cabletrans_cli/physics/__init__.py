@@ -23,10 +23,6 @@ def make_physics(config: TeamConfig):
         from cabletrans_cli.physics.hybrid import HybridTeam
 
         return HybridTeam.from_config(config)
-    if config.payload is not None and config.payload.rigid is not None:
-        from cabletrans_cli.physics.rigid import RigidTeam
-
-        return RigidTeam.from_config(config)  # the readable reference: not yet in C
     from cabletrans_cli.physics.taut_native import NativeTeam
 
     return NativeTeam.from_config(config)

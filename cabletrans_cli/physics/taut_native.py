@@ -1,7 +1,9 @@
 """The taut-cable model stepped in C (firmware/host/taut_step.c): the equations of
 physics/taut.py, which stays the readable reference and the test oracle, term by term in the
-same order, so both give the same numbers (tests/test_taut_native.py). The state lives in one
-row of doubles between steps; the State tuples are built from it after each step.
+same order, so both give the same numbers (tests/test_taut_native.py); and those of
+physics/rigid.py for a rigid payload (its 6 x 6 solve by Cholesky: the same to rounding). The
+state lives in one row of doubles between steps; the State tuples are built from it after each
+step.
 """
 
 from __future__ import annotations
@@ -13,16 +15,19 @@ from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.firmware.native import ffi, lib
 from cabletrans_cli.model import MotorForces
 from cabletrans_cli.physics.state import Forces, State
+from cabletrans_cli.physics.rigid import RigidTeam
 from cabletrans_cli.physics.taut import Team
 from cabletrans_cli.state import payload_from_values, robot_values, robots_from_values
 
 
 class NativeTeam:
     def __init__(self, team: Team, dt: float):
-        """team: the Python model whose parameters it takes; dt: s, one physics step."""
+        """team: the Python model whose parameters it takes (a Team, or a RigidTeam); dt: s,
+        one physics step."""
         n = len(team.robots)
         self.team, self.n, self.dt = team, n, dt
         self.has_payload = team.has_payload
+        self.rigid = isinstance(team, RigidTeam)
         motors = team.motors
         self._lag = not motors.ideal
         self._keep = {
@@ -33,14 +38,18 @@ class NativeTeam:
             "torque_ratio": ffi.new("double[]", [m.torque_thrust_ratio for m in team.robots]),
             "max_force": ffi.new("double[]", [m.max_motor_force for m in team.robots]),
         }
+        if self.rigid:
+            self._keep["payload_inertia"] = ffi.new("double[]", [float(j) for j in team.inertia.ravel()])
+            self._keep["attachment"] = ffi.new("double[]", [c for r in team.attachments for c in r])
         s = ffi.new("ct_taut *")
-        s.n, s.payload, s.gravity, s.dt = n, int(self.has_payload), team.gravity, dt
+        s.n, s.payload, s.gravity, s.dt = n, 2 if self.rigid else int(self.has_payload), team.gravity, dt
         s.payload_mass = team.payload_mass if self.has_payload else 0.0
         s.lag = 1.0 - math.exp(-dt / motors.time_constant) if self._lag else 0.0  # as Motors.produce
         for name, buffer in self._keep.items():
             setattr(s, name, buffer)
         self.native = s
-        self._state_size = 13 * n + (6 + 6 * n if self.has_payload else 0) + 4 * n  # CT_TAUT_STATE
+        self._payload_size = 13 if self.rigid else 6  # CT_TAUT_PAYLOAD
+        self._state_size = 13 * n + (self._payload_size + 6 * n if self.has_payload else 0) + 4 * n  # CT_TAUT_STATE
         self._row_length = self._state_size + 8 * n + (n + 3 if self.has_payload else 0)  # CT_TAUT_ROW
         self.row = ffi.new("double[]", self._row_length)
         self.core = ffi.new("ct_physics *", {  # the fast path's view of it (fast_forward)
@@ -51,7 +60,8 @@ class NativeTeam:
 
     @classmethod
     def from_config(cls, config: TeamConfig) -> tuple["NativeTeam", State]:
-        team, state = Team.from_config(config)
+        rigid = config.payload is not None and config.payload.rigid is not None
+        team, state = (RigidTeam if rigid else Team).from_config(config)
         native = cls(team, config.physics_step)
         native._load(state)
         return native, state
@@ -98,7 +108,11 @@ class NativeTeam:
         f = self._state_size
         if self.has_payload:
             payload = payload_from_values(x, k)
-            cables = range(k + 6, k + 6 + 6 * n, 6)
+            if self.rigid:
+                payload = payload._replace(attitude=(x[k + 6], x[k + 7], x[k + 8], x[k + 9]),
+                                           body_rate=(x[k + 10], x[k + 11], x[k + 12]))
+            start = k + self._payload_size
+            cables = range(start, start + 6 * n, 6)
             directions = tuple([(x[j], x[j + 1], x[j + 2]) for j in cables])
             rates = tuple([(x[j + 3], x[j + 4], x[j + 5]) for j in cables])
             tensions = tuple(x[f + 8 * n : f + 9 * n])
@@ -120,6 +134,8 @@ class NativeTeam:
         values = robot_values(state.robots)
         if self.has_payload:
             values += [*state.payload.position, *state.payload.velocity]
+            if self.rigid:
+                values += [*state.payload.attitude, *state.payload.body_rate]
             values += [c for q, w in zip(state.cable_directions, state.cable_rates) for c in (*q, *w)]
         values += [c for f in (state.motors or [(0.0,) * 4] * n) for c in f]
         self.row[0 : len(values)] = values

@@ -150,6 +150,121 @@ static void step_with_payload(const ct_taut *s, double *row, const double *u, co
   for (int k = 0; k < 3; k++) p[k] = p0[k], p[3 + k] = v0[k];
 }
 
+/* the payload's rotation matrix (vec3.quat_to_matrix), row-major */
+static void rotation(const double *q, double *m) {
+  const double x = q[0], y = q[1], z = q[2], w = q[3];
+  m[0] = 1.0 - 2.0 * (y * y + z * z), m[1] = 2.0 * (x * y - w * z), m[2] = 2.0 * (x * z + w * y);
+  m[3] = 2.0 * (x * y + w * z), m[4] = 1.0 - 2.0 * (x * x + z * z), m[5] = 2.0 * (y * z - w * x);
+  m[6] = 2.0 * (x * z - w * y), m[7] = 2.0 * (y * z + w * x), m[8] = 1.0 - 2.0 * (x * x + y * y);
+}
+
+static void mat_vec(const double *m, const double *v, double *out) {
+  for (int k = 0; k < 3; k++) out[k] = m[3 * k] * v[0] + m[3 * k + 1] * v[1] + m[3 * k + 2] * v[2];
+}
+
+/* x = A^-1 b for a symmetric positive definite 6 x 6 A (Cholesky; A is overwritten) */
+static void solve6(double *A, const double *b, double *x) {
+  for (int j = 0; j < 6; j++) {
+    double d = A[6 * j + j];
+    for (int k = 0; k < j; k++) d -= A[6 * j + k] * A[6 * j + k];
+    A[6 * j + j] = sqrt(d);
+    for (int i = j + 1; i < 6; i++) {
+      double v = A[6 * i + j];
+      for (int k = 0; k < j; k++) v -= A[6 * i + k] * A[6 * j + k];
+      A[6 * i + j] = v / A[6 * j + j];
+    }
+  }
+  for (int i = 0; i < 6; i++) {
+    double v = b[i];
+    for (int k = 0; k < i; k++) v -= A[6 * i + k] * x[k];
+    x[i] = v / A[6 * i + i];
+  }
+  for (int i = 5; i >= 0; i--) {
+    double v = x[i];
+    for (int k = i + 1; k < 6; k++) v -= A[6 * k + i] * x[k];
+    x[i] = v / A[6 * i + i];
+  }
+}
+
+/* one physics step with a rigid payload (rigid.RigidTeam._step_with_payload: the same
+   equations; its 6 x 6 system solved by Cholesky instead of numpy's LU) */
+static void step_rigid(const ct_taut *s, double *row, const double *u, const double *torques, double *tensions,
+                       double *a0) {
+  const int n = s->n;
+  const double dt = s->dt, m0 = s->payload_mass, *J = s->payload_inertia;
+  double *p = row + 13 * n, *quat = p + 6, *spin = p + 10, *cables = p + 13;
+  double R[9], A[36] = {0.0}, rhs[6] = {0.0}, Jw[3], gyro[3];
+  rotation(quat, R);
+  for (int k = 0; k < 3; k++) A[7 * k] = m0;
+  for (int a = 0; a < 3; a++)
+    for (int b = 0; b < 3; b++) A[6 * (3 + a) + 3 + b] = J[3 * a + b];
+  mat_vec(J, spin, Jw);
+  cross(spin, Jw, gyro);
+  for (int k = 0; k < 3; k++) rhs[3 + k] = -gyro[k];
+  double ks[3 * n], cs[3 * n], ds[n];
+  for (int i = 0; i < n; i++) {
+    const double m = s->mass[i], l = s->length[i], *r = s->attachment + 3 * i, *q = cables + 6 * i, *w = q + 3;
+    double body_q[3], spun[3], spun2[3], *k = ks + 3 * i, *c = cs + 3 * i;
+    for (int a = 0; a < 3; a++) body_q[a] = R[a] * q[0] + R[3 + a] * q[1] + R[6 + a] * q[2]; /* R^T q */
+    cross(r, body_q, k);
+    cross(spin, r, spun);
+    cross(spin, spun, spun2);
+    mat_vec(R, spun2, c);
+    ds[i] = m * (dot(q, c) + l * dot(w, w)) - dot(q, u + 3 * i);
+    for (int a = 0; a < 3; a++) {
+      for (int b = 0; b < 3; b++) {
+        A[6 * a + b] += m * q[a] * q[b];
+        A[6 * a + 3 + b] += m * q[a] * k[b];
+        A[6 * (3 + a) + b] += m * k[a] * q[b];
+        A[6 * (3 + a) + 3 + b] += m * k[a] * k[b];
+      }
+      rhs[a] -= ds[i] * q[a];
+      rhs[3 + a] -= ds[i] * k[a];
+    }
+  }
+  double x[6];
+  solve6(A, rhs, x); /* (a0 - g, dW0) */
+  const double *spin_rate = x + 3;
+  a0[0] = x[0], a0[1] = x[1], a0[2] = x[2] - s->gravity;
+  double dws[3 * n];
+  for (int i = 0; i < n; i++) {
+    const double m = s->mass[i], l = s->length[i], *r = s->attachment + 3 * i, *q = cables + 6 * i, *w = q + 3;
+    const double *ui = u + 3 * i, *k = ks + 3 * i, *c = cs + 3 * i;
+    tensions[i] = m * dot(q, x) + m * dot(k, spin_rate) + ds[i];
+    double turn[3], arm[3], b[3];
+    cross(spin_rate, r, turn);
+    mat_vec(R, turn, arm);
+    const double ww = l * dot(w, w);
+    b[0] = a0[0] + arm[0] + c[0] + ww * q[0] - (ui[0] + tensions[i] * q[0]) / m;
+    b[1] = a0[1] + arm[1] + c[1] + ww * q[1] - (ui[1] + tensions[i] * q[1]) / m;
+    b[2] = a0[2] + arm[2] + c[2] + ww * q[2] - (ui[2] + tensions[i] * q[2]) / m + s->gravity;
+    cross(q, b, dws + 3 * i);
+    for (int a = 0; a < 3; a++) dws[3 * i + a] /= l;
+  }
+  for (int k = 0; k < 3; k++) p[3 + k] += dt * a0[k];
+  for (int k = 0; k < 3; k++) p[k] += dt * p[3 + k];
+  for (int k = 0; k < 3; k++) spin[k] += dt * spin_rate[k];
+  quat_integrate(quat, spin, dt);
+  rotation(quat, R);
+  for (int i = 0; i < n; i++) {
+    const double l = s->length[i], *r = s->attachment + 3 * i;
+    double *q = cables + 6 * i, *w = q + 3, *robot = row + 13 * i;
+    const double wx = w[0] + dt * dws[3 * i], wy = w[1] + dt * dws[3 * i + 1], wz = w[2] + dt * dws[3 * i + 2];
+    const double along = wx * q[0] + wy * q[1] + wz * q[2]; /* keep w perpendicular to q */
+    w[0] = wx - along * q[0], w[1] = wy - along * q[1], w[2] = wz - along * q[2];
+    const double turn[3] = {dt * w[0], dt * w[1], dt * w[2]};
+    rotate_about(q, turn);
+    rotate(s->inertia + 3 * i, torques + 3 * i, dt, robot + 6, robot + 10);
+    double arm[3], spun[3], moving[3], dq[3];
+    mat_vec(R, r, arm);
+    cross(spin, r, spun);
+    mat_vec(R, spun, moving);
+    cross(w, q, dq);
+    for (int k = 0; k < 3; k++) robot[k] = p[k] + arm[k] - l * q[k];
+    for (int k = 0; k < 3; k++) robot[3 + k] = p[3 + k] + moving[k] - l * dq[k];
+  }
+}
+
 /* one physics step of free robots (taut.Team._step_free) */
 static void step_free(const ct_taut *s, double *row, const double *u, const double *torques) {
   const double dt = s->dt, g[3] = {0.0, 0.0, -s->gravity};
@@ -179,7 +294,9 @@ void ct_taut_step(const ct_taut *s, const double *motor_forces, int nstep, doubl
       }
       thrust_vector(row + 13 * i + 6, forces[8 * i], u + 3 * i);
     }
-    if (s->payload)
+    if (s->payload == 2)
+      step_rigid(s, row, u, torques, tensions, a0);
+    else if (s->payload)
       step_with_payload(s, row, u, torques, tensions, a0);
     else
       step_free(s, row, u, torques);
