@@ -1,7 +1,7 @@
 # Three Crazyflies hold a 30 g triangular plate (cables at its corners, 15 cm from its centre)
 # rolled 10 degrees, with QP allocation by the seed's Eq. (3) and automatic hyperplanes. The
 # plate starts level; its attitude loop tilts it and holds it there. Python controllers on the
-# taut-cable model (a rigid payload's firmware, hybrid physics and flight are still to come).
+# taut-cable model (`physics: hybrid` flies it on MuJoCo).
 name: plate_hover_qp
 duration: 10.0
 payload:

@@ -191,3 +191,26 @@ def test_the_report_measures_a_rigid_payloads_attitude_and_its_cables_from_their
     point = load_config(EXPERIMENTS / "paper_hover_qp.yaml", duration=0.5)
     simulate(point, tmp_path / "point.mcap")
     assert isinstance(run_metrics(load_run(tmp_path / "point.mcap"))["attitude_error_final_deg"], NotAvailable)
+
+
+def test_the_plate_flies_alike_on_mujoco_and_on_the_taut_model(tmp_path):
+    """The hybrid physics (MuJoCo: the cables tendons from the robots to sites at the
+    attachment points, the plate a free body with its inertia) against the exact taut model,
+    the same closed loop for 4 s: the payload, its attitude and the robots agree to 1 mm and
+    0.1 deg."""
+    pytest.importorskip("mujoco")
+    from dataclasses import replace
+
+    from cabletrans_cli.config import PhysicsModel
+
+    taut = load_config(EXPERIMENTS / "plate_hover_qp.yaml", duration=4.0)
+    runs = {}
+    for name, config in (("taut", taut), ("hybrid", replace(taut, physics=PhysicsModel.hybrid))):
+        simulate(config, tmp_path / f"{name}.mcap")
+        log = read_log(tmp_path / f"{name}.mcap")
+        runs[name] = (series(log, "/payload/state", "position"), series(log, "/payload/state", "orientation"),
+                      [series(log, f"/robots/{r}/state", "position") for r in taut.robot_names])
+    (p_a, q_a, r_a), (p_b, q_b, r_b) = runs["taut"], runs["hybrid"]
+    assert p_a.shape == p_b.shape and np.abs(p_a - p_b).max() <= 1e-3
+    assert max(attitude_error(a, b) for a, b in zip(q_a, q_b)) <= 0.1
+    assert max(np.abs(a - b).max() for a, b in zip(r_a, r_b)) <= 1e-3

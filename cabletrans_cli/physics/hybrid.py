@@ -47,6 +47,7 @@ class HybridTeam:
         self.names = config.robot_names
         self.robot_models: list[RobotModel] = [r.model for r in config.robots]
         self.has_payload = config.payload is not None
+        self.rigid = self.has_payload and config.payload.rigid is not None
         self.model = mujoco.MjModel.from_xml_string(mjcf(config))
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -87,13 +88,16 @@ class HybridTeam:
         nq = m.nq
         # where each value of the State lives in qpos, or nq + its place in qvel, in the State's
         # order: per robot position, velocity, attitude (x, y, z, w; MuJoCo's is w, x, y, z) and
-        # body rate, then the payload's position and velocity
+        # body rate, then the payload's position and velocity (a rigid one's: and its attitude
+        # and body rate)
         gather = [i for a, b in zip(self._qpos, self._qvel)
                   for i in (a, a + 1, a + 2, nq + b, nq + b + 1, nq + b + 2, a + 4, a + 5, a + 6, a + 3,
                             nq + b + 3, nq + b + 4, nq + b + 5)]
         if self.has_payload:
             a, b = self._payload_qpos, nq + self._payload_qvel
             gather += [a, a + 1, a + 2, b, b + 1, b + 2]
+            if self.rigid:
+                gather += [a + 4, a + 5, a + 6, a + 3, b + 3, b + 4, b + 5]
         mixers = [_mixer(model) for model in self.robot_models]
         keep = {
             "gather": ffi.new("int[]", gather),
@@ -127,6 +131,10 @@ class HybridTeam:
             d.qpos[adr : adr + 3] = p.position
             d.qpos[adr + 3 : adr + 7] = (1.0, 0.0, 0.0, 0.0)
             d.qvel[team._payload_qvel : team._payload_qvel + 3] = p.velocity
+            if p.rigid is not None:
+                x, y, z, w = p.rigid.attitude
+                d.qpos[adr + 3 : adr + 7] = (w, x, y, z)
+                d.qvel[team._payload_qvel + 3 : team._payload_qvel + 6] = p.rigid.body_rate  # body frame
             for r, dof in zip(config.robots, team._qvel):
                 if _taut(r.start_position, p.position, r.cable.length):  # hanging: moving with it
                     d.qvel[dof : dof + 3] = p.velocity
@@ -187,6 +195,10 @@ class HybridTeam:
         n = len(self.names)
         robots = robots_from_values(x, n)
         payload = payload_from_values(x, 13 * n) if self.has_payload else None
+        if self.rigid:
+            k = 13 * n
+            payload = payload._replace(attitude=(x[k + 6], x[k + 7], x[k + 8], x[k + 9]),
+                                       body_rate=(x[k + 10], x[k + 11], x[k + 12]))
         k, end = self.native.state_size, self._tensions_row
         produced = tuple([(x[j + 4], x[j + 5], x[j + 6], x[j + 7]) for j in self._force_rows])
         forces = Forces(
@@ -274,17 +286,25 @@ def mjcf(config: TeamConfig) -> str:
             actuators.append(f'<general site="{name}" gear="{gear}" {dyn}/>')
     if config.payload is not None:
         p = config.payload
-        inertia = 0.4 * p.mass * p.radius**2  # a solid sphere
+        inertia = (0.4 * p.mass * p.radius**2,) * 3  # a solid sphere
+        # a rigid payload's cables meet it at their attachment points (sites in its frame)
+        ends = [PAYLOAD] * len(config.robots)
+        sites = f'<site name="{PAYLOAD}"/>'
+        if p.rigid is not None:
+            inertia = (p.rigid.inertia[0], p.rigid.inertia[4], p.rigid.inertia[8])
+            ends = [f"{PAYLOAD}{r.index}" for r in config.robots]
+            sites += "".join(f'<site name="{end}" pos="{r.attachment[0]!r} {r.attachment[1]!r} {r.attachment[2]!r}"/>'
+                             for end, r in zip(ends, config.robots))
         bodies.append(
             f'<body name="{PAYLOAD}"><freejoint/>'
-            f'<inertial pos="0 0 0" mass="{p.mass!r}" diaginertia="{inertia!r} {inertia!r} {inertia!r}"/>'
-            f'<geom type="sphere" size="{p.radius!r}" mass="0"/><site name="{PAYLOAD}"/></body>'
+            f'<inertial pos="0 0 0" mass="{p.mass!r}" diaginertia="{inertia[0]!r} {inertia[1]!r} {inertia[2]!r}"/>'
+            f'<geom type="sphere" size="{p.radius!r}" mass="0"/>{sites}</body>'
         )
         stiffness = CABLE_TIME_CONSTANT_STEPS * dt
-        for r in config.robots:
+        for r, end in zip(config.robots, ends):
             tendons.append(
                 f'<spatial name="cable{r.index}" limited="true" range="0 {r.cable.length!r}" solreflimit="{stiffness!r} 1">'
-                f'<site site="{_body(r.index)}"/><site site="{PAYLOAD}"/></spatial>'
+                f'<site site="{_body(r.index)}"/><site site="{end}"/></spatial>'
             )
             sensors.append(f'<tendonlimitfrc tendon="cable{r.index}"/>')  # its tension, N
     ground = ""
