@@ -99,6 +99,16 @@ static void solve_sym(const double *m, const double *b, double *x) {
   x[2] = (c02 * b[0] + c12 * b[1] + c22 * b[2]) / det;
 }
 
+/* a cable's rate advanced by its angular acceleration dw over dt (kept perpendicular to q
+   against rounding), then its direction q turned by the new rate (taut.Team._step_with_payload) */
+static void turn_cable(double *q, double *w, const double *dw, double dt) {
+  const double wx = w[0] + dt * dw[0], wy = w[1] + dt * dw[1], wz = w[2] + dt * dw[2];
+  const double along = wx * q[0] + wy * q[1] + wz * q[2];
+  w[0] = wx - along * q[0], w[1] = wy - along * q[1], w[2] = wz - along * q[2];
+  const double turn[3] = {dt * w[0], dt * w[1], dt * w[2]};
+  rotate_about(q, turn);
+}
+
 /* one physics step with a payload (taut.Team._step_with_payload) */
 static void step_with_payload(const ct_taut *s, double *row, const double *u, const double *torques,
                               double *tensions, double *a0) {
@@ -136,11 +146,7 @@ static void step_with_payload(const ct_taut *s, double *row, const double *u, co
   for (int i = 0; i < n; i++) {
     const double l = s->length[i];
     double *q = cables + 6 * i, *w = q + 3, *r = row + 13 * i;
-    const double wx = w[0] + dt * dws[3 * i], wy = w[1] + dt * dws[3 * i + 1], wz = w[2] + dt * dws[3 * i + 2];
-    const double along = wx * q[0] + wy * q[1] + wz * q[2]; /* keep w perpendicular to q */
-    w[0] = wx - along * q[0], w[1] = wy - along * q[1], w[2] = wz - along * q[2];
-    const double turn[3] = {dt * w[0], dt * w[1], dt * w[2]};
-    rotate_about(q, turn);
+    turn_cable(q, w, dws + 3 * i, dt);
     rotate(s->inertia + 3 * i, torques + 3 * i, dt, r + 6, r + 10);
     double dq[3];
     cross(w, q, dq);
@@ -249,11 +255,7 @@ static void step_rigid(const ct_taut *s, double *row, const double *u, const dou
   for (int i = 0; i < n; i++) {
     const double l = s->length[i], *r = s->attachment + 3 * i;
     double *q = cables + 6 * i, *w = q + 3, *robot = row + 13 * i;
-    const double wx = w[0] + dt * dws[3 * i], wy = w[1] + dt * dws[3 * i + 1], wz = w[2] + dt * dws[3 * i + 2];
-    const double along = wx * q[0] + wy * q[1] + wz * q[2]; /* keep w perpendicular to q */
-    w[0] = wx - along * q[0], w[1] = wy - along * q[1], w[2] = wz - along * q[2];
-    const double turn[3] = {dt * w[0], dt * w[1], dt * w[2]};
-    rotate_about(q, turn);
+    turn_cable(q, w, dws + 3 * i, dt);
     rotate(s->inertia + 3 * i, torques + 3 * i, dt, robot + 6, robot + 10);
     double arm[3], spun[3], moving[3], dq[3];
     mat_vec(R, r, arm);
