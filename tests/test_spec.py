@@ -652,6 +652,12 @@ def test_rigid_payload_fields_are_refused_on_a_point_mass():
     data = seed_dict()
     data["robots"][1]["attachment"] = [0.0, 0.0, 0.0]
     assert error_of(data) == "x.yaml: robots[1].attachment: only with a rigid payload (payload.type: rigid)"
+    data = seed_dict()
+    data["reference"]["payload_attitude"] = [10, 0, 0]
+    assert error_of(data) == "x.yaml: reference.payload_attitude: only with a rigid payload (payload.type: rigid)"
+    data = seed_dict()
+    data["controller"] = {"gains": {"payload_attitude": {"kr": [1e-3] * 3, "komega": [1e-4] * 3}}}
+    assert error_of(data) == "x.yaml: controller.gains.payload_attitude: only with a rigid payload (payload.type: rigid)"
 
 
 @pytest.mark.parametrize(

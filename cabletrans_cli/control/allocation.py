@@ -47,11 +47,6 @@ class Wrench:
         body = self.pinv @ np.concatenate([R.T @ np.asarray(force), np.asarray(moment)])
         return tuple(tuple((R @ body[3 * i : 3 * i + 3]).tolist()) for i in range(len(self.attachments)))
 
-    def points(self, payload_position: Vec, attitude: Quat) -> list[Vec]:
-        """The attachment points in the world (m)."""
-        R = v.quat_to_matrix(attitude)
-        return [v.add(payload_position, v.mat_vec(R, r)) for r in self.attachments]
-
 
 def hat(r: Sequence[float]) -> np.ndarray:
     """The cross-product matrix: hat(r) x = r x x."""

@@ -94,6 +94,11 @@ class Experiment(Model):
                 raise Problem("not allowed without a payload", f"robots[{i}].cable")
             if robot.attachment is not None and (self.payload is None or self.payload.type != "rigid"):
                 raise Problem("only with a rigid payload (payload.type: rigid)", f"robots[{i}].attachment")
+        rigid = self.payload is not None and self.payload.type == "rigid"
+        if not rigid and tuple(self.reference.payload_attitude) != ZERO:
+            raise Problem("only with a rigid payload (payload.type: rigid)", "reference.payload_attitude")
+        if not rigid and self.controller.gains.payload_attitude is not None:
+            raise Problem("only with a rigid payload (payload.type: rigid)", "controller.gains.payload_attitude")
         self._starts_above_ground()
         if self.sensing is not None:
             every = self.control_rate / self.sensing.mocap.rate
