@@ -60,7 +60,8 @@ def payload_controller(config: TeamConfig, index: int) -> Controller:
     if body is None:
         return PayloadController(*arguments)
     return RigidPayloadController(*arguments, attachment=r.attachment, inertia=body.inertia,
-                                  payload_attitude_gains=r.gains.payload_attitude, attitude=body.held_attitude)
+                                  payload_attitude_gains=r.gains.payload_attitude, attitude=body.held_attitude,
+                                  attitude_rate=body.held_rate)
 
 
 def controller(config: TeamConfig, index: int, kind: ControllerKind) -> Controller | None:

@@ -214,3 +214,27 @@ def test_the_plate_flies_alike_on_mujoco_and_on_the_taut_model(tmp_path):
     assert p_a.shape == p_b.shape and np.abs(p_a - p_b).max() <= 1e-3
     assert max(attitude_error(a, b) for a, b in zip(q_a, q_b)) <= 0.1
     assert max(np.abs(a - b).max() for a, b in zip(r_a, r_b)) <= 1e-3
+
+
+def test_the_plate_follows_an_attitude_that_turns(tmp_path):
+    """reference.payload_rotation: the tilted plate's attitude reference turns about the vertical
+    at 10 deg/s; the plate turns with it (60 deg in 6 s), a few degrees behind, its robots going
+    round with it apart."""
+    import yaml
+
+    data = yaml.safe_load((EXPERIMENTS / "plate_hover_qp.yaml").read_text())
+    data["duration"] = 6.0
+    data["reference"]["payload_rotation"] = [0, 0, 10]
+    path = tmp_path / "turn.yaml"
+    path.write_text(yaml.safe_dump(data))
+    config = load_config(path)
+    assert config.payload.rigid.held_rate == pytest.approx(
+        v.mat_t_vec(v.quat_to_matrix(config.payload.rigid.held_attitude), (0.0, 0.0, math.radians(10.0))))
+    result = simulate(config, tmp_path / "turn.mcap")
+    assert result.status is Outcome.completed and not result.collisions and result.qp_failures == 0
+    q = series(read_log(tmp_path / "turn.mcap"), "/payload/state", "orientation")[-1]
+    x, y, z, w = q
+    yaw = math.degrees(math.atan2(2 * (w * z + x * y), 1 - 2 * (y * y + z * z)))
+    assert 54.0 < yaw < 60.5
+    metrics = run_metrics(load_run(tmp_path / "turn.mcap"), settle=3.0)
+    assert metrics["attitude_error_final_deg"] < 5.0

@@ -145,8 +145,11 @@ def _rigid_body(exp: Experiment) -> RigidBody | None:
     if p.type != "rigid":
         return None
     jx, jy, jz = p.inertia
+    held = _attitude(exp.reference.payload_attitude)
+    # a steady turn about world axes is a steady body rate of the turning frame: R_r^T w
+    turn = tuple(math.radians(a) for a in exp.reference.payload_rotation)
     return RigidBody((jx, 0.0, 0.0, 0.0, jy, 0.0, 0.0, 0.0, jz), _attitude(p.attitude), tuple(p.angular_velocity),
-                     _attitude(exp.reference.payload_attitude))
+                     held, v.mat_t_vec(v.quat_to_matrix(held), turn))
 
 
 def _payload_attitude_gains(exp: Experiment) -> AttitudeGains | None:

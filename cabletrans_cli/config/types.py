@@ -136,7 +136,9 @@ class RigidBody:
     inertia: Mat  # kg m^2, body frame, row-major
     attitude: Quat  # body to world, at the start
     body_rate: Vec  # rad/s, body frame, at the start
-    held_attitude: Quat  # what the payload's attitude loop holds (reference.payload_attitude)
+    held_attitude: Quat  # what the payload's attitude loop holds at t = 0 (reference.payload_attitude)
+    # rad/s, body frame of that reference: it turns steadily at this rate (reference.payload_rotation)
+    held_rate: Vec = (0.0, 0.0, 0.0)
 
 
 @dataclass(frozen=True)

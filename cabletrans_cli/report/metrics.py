@@ -71,10 +71,10 @@ METRICS: tuple[Metric, ...] = (
     Metric("error_final_cm", "final error", "cm", "sig", "tracking",
            "|position - reference| at the last logged sample."),
     Metric("attitude_error_settled_deg", "settled attitude error", "deg", ".2f", "attitude",
-           "A rigid payload's largest angle from the attitude it holds (reference.payload_attitude) "
-           "from the settling time on."),
+           "A rigid payload's largest angle from its reference attitude (reference.payload_attitude, "
+           "turning at reference.payload_rotation) from the settling time on."),
     Metric("attitude_error_final_deg", "final attitude error", "deg", ".2f", "attitude",
-           "A rigid payload's angle from the attitude it holds at the last logged sample."),
+           "A rigid payload's angle from its reference attitude at the last logged sample."),
     Metric("min_distance_m", "min robot distance", "m", ".3f", "safety",
            "Smallest distance between two robot centres over the run."),
     Metric("closest_pair", "closest approach", "", "text", "safety", "The pair and time of that distance."),
@@ -304,6 +304,17 @@ def payload_rotations(run: Run) -> np.ndarray | None:
     return rotation_matrices(q / np.linalg.norm(q, axis=1, keepdims=True))
 
 
+def turned(rate: np.ndarray, t: np.ndarray) -> np.ndarray:
+    """[T, 3, 3]: exp(hat(rate) t), the turn of a steady body rate over each time (Rodrigues)."""
+    speed = float(np.linalg.norm(rate))
+    if speed == 0.0:
+        return np.broadcast_to(np.eye(3), (len(t), 3, 3))
+    k = rate / speed
+    K = np.array([[0.0, -k[2], k[1]], [k[2], 0.0, -k[0]], [-k[1], k[0], 0.0]])
+    angle = speed * np.asarray(t)[:, None, None]
+    return np.eye(3) + np.sin(angle) * K + (1.0 - np.cos(angle)) * (K @ K)
+
+
 def rotation_matrices(q: np.ndarray) -> np.ndarray:
     """[T, 3, 3] rotations of [T, 4] unit quaternions (x, y, z, w)."""
     x, y, z, w = q.T
@@ -421,8 +432,9 @@ def _attitude(run: Run, settle: float) -> dict:
     if rotations is None:
         return dict.fromkeys(keys, NotAvailable("not a rigid payload"))
     t = _latest(run.frames["payload"])["t"].to_numpy()
-    held = rotation_matrices(np.array([run.config.payload.rigid.held_attitude]))[0]
-    cos = (np.einsum("ij,tij->t", held, rotations) - 1.0) / 2.0  # (trace(R_r^T R) - 1) / 2
+    body = run.config.payload.rigid
+    held = rotation_matrices(np.array([body.held_attitude]))[0] @ turned(np.array(body.held_rate), t)
+    cos = (np.einsum("tij,tij->t", held, rotations) - 1.0) / 2.0  # (trace(R_r^T R) - 1) / 2
     angle = np.degrees(np.arccos(np.clip(cos, -1.0, 1.0)))
     after = angle[t >= settle]
     return {"attitude_error_settled_deg": float(after.max()) if len(after) else _too_short(settle),

@@ -95,8 +95,9 @@ class Experiment(Model):
             if robot.attachment is not None and (self.payload is None or self.payload.type != "rigid"):
                 raise Problem("only with a rigid payload (payload.type: rigid)", f"robots[{i}].attachment")
         rigid = self.payload is not None and self.payload.type == "rigid"
-        if not rigid and tuple(self.reference.payload_attitude) != ZERO:
-            raise Problem("only with a rigid payload (payload.type: rigid)", "reference.payload_attitude")
+        for name in ("payload_attitude", "payload_rotation"):
+            if not rigid and tuple(getattr(self.reference, name)) != ZERO:
+                raise Problem("only with a rigid payload (payload.type: rigid)", f"reference.{name}")
         if not rigid and self.controller.gains.payload_attitude is not None:
             raise Problem("only with a rigid payload (payload.type: rigid)", "controller.gains.payload_attitude")
         self._starts_above_ground()

@@ -50,6 +50,8 @@ class HoverReference(Model):
     yaw: Angle = 0.0  # rad
     # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
     payload_attitude: Triple(-360.0, 360.0) = ZERO
+    # deg/s about the world x, y, z axes: that attitude turning steadily from t = 0 (rigid)
+    payload_rotation: Triple(-360.0, 360.0) = ZERO
 
 
 class Waypoint(Model):
@@ -63,6 +65,8 @@ class WaypointsReference(Model):
     yaw: Angle = 0.0  # rad
     # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
     payload_attitude: Triple(-360.0, 360.0) = ZERO
+    # deg/s about the world x, y, z axes: that attitude turning steadily from t = 0 (rigid)
+    payload_rotation: Triple(-360.0, 360.0) = ZERO
 
     @field_validator("waypoints")
     @classmethod
@@ -92,6 +96,8 @@ class Figure8Reference(Model):
     yaw: Angle = 0.0  # rad
     # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
     payload_attitude: Triple(-360.0, 360.0) = ZERO
+    # deg/s about the world x, y, z axes: that attitude turning steadily from t = 0 (rigid)
+    payload_rotation: Triple(-360.0, 360.0) = ZERO
 
 
 def _read_csv(path: Path) -> list[tuple[float, ...]]:
@@ -162,6 +168,8 @@ class CsvReference(Model):
     yaw: Angle = 0.0  # rad
     # deg, roll, pitch, yaw (z-y-x): the attitude a rigid payload holds (payload.type: rigid)
     payload_attitude: Triple(-360.0, 360.0) = ZERO
+    # deg/s about the world x, y, z axes: that attitude turning steadily from t = 0 (rigid)
+    payload_rotation: Triple(-360.0, 360.0) = ZERO
 
     @field_validator("file")
     @classmethod
