@@ -108,9 +108,12 @@ class ControllerTeam:
         frame, track = view.frame, self._tracks[robot]
         if frame.payload is not None and frame.arrived != self._arrived[robot]:
             last = self._arrived[robot]
-            track.update(frame.payload, frame.arrived - last if last is not None else 0.0)
+            track.update(frame.payload, frame.arrived - last if last is not None else 0.0, frame.payload_attitude)
             self._arrived[robot] = frame.arrived
-        payload = PayloadState(track.position, track.velocity) if frame.payload is not None else None
+        payload = None
+        if frame.payload is not None:
+            payload = PayloadState(track.position, track.velocity, track.attitude,
+                                   track.body_rate if track.attitude is not None else None)
         return Measurement(view.robot, payload, view.team)
 
 

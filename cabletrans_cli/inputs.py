@@ -73,7 +73,7 @@ def check(config: TeamConfig, source: str, target: Target = Target.sim) -> None:
 
 def _rigid_payload_problem(config: TeamConfig, target: Target) -> str | None:
     """What cannot run a rigid payload yet: it flies with the Python controllers, on either
-    physics, from the air, without sensing."""
+    physics, from the air."""
     if config.payload is None or config.payload.rigid is None:
         return None
     if target in (Target.sitl, Target.fly):
@@ -83,6 +83,4 @@ def _rigid_payload_problem(config: TeamConfig, target: Target) -> str | None:
     if config.starts_on_ground:
         return ("payload.position: a rigid payload starts in the air (on the hybrid physics its contact with the "
                 "ground is a sphere's, and a flight from the ground is to come)")
-    if config.sensing is not None:
-        return "sensing: a rigid payload's controllers take the true state only (sensing its attitude is to come)"
     return None

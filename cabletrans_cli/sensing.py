@@ -3,7 +3,9 @@ capture frames relayed over the radio, and its own estimate of its own state.
 
 - Motion capture: a frame every `mocap_every` control ticks of every body's true position plus
   Gaussian noise (per axis), rounded to `mocap_resolution` as the packed external positions
-  are; a frame is lost with probability `mocap_drop`, and sent `mocap_latency` s after capture.
+  are, and a rigid payload's attitude turned by a small rotation whose axis-angle components
+  are Gaussian (`mocap_attitude_noise`); a frame is lost with probability `mocap_drop`, and sent
+  `mocap_latency` s after capture.
 - Radio: each robot gets each sent frame `radio_delay` s later, or not at all (`radio_loss`,
   drawn for every robot and frame). A frame counts from the first control tick at or after its
   arrival; a robot keeps its last frame until a newer one arrives (a dropout holds the last
@@ -26,7 +28,7 @@ import numpy as np
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import SensingSettings, TeamConfig
 from cabletrans_cli.state import RobotState
-from cabletrans_cli.vec3 import Vec
+from cabletrans_cli.vec3 import Quat, Vec
 
 
 class Frame(NamedTuple):
@@ -36,6 +38,7 @@ class Frame(NamedTuple):
     arrived: float  # s, at the robot
     payload: Vec | None  # m (None: no payload)
     robots: tuple[Vec, ...]  # m, every robot's position
+    payload_attitude: Quat | None = None  # a rigid payload's, body to world
 
 
 class View(NamedTuple):
@@ -64,6 +67,14 @@ class MocapModel:
             res = s.mocap_resolution
             bodies = [tuple(round(x / res) * res for x in b) for b in bodies]
         return bodies
+
+    def capture_attitude(self, attitude: Quat, noisy: bool = True) -> Quat:
+        """A rigid body's attitude as captured: turned by a small Gaussian rotation."""
+        sigma = self.settings.mocap_attitude_noise
+        if not noisy or sigma == 0.0:
+            return attitude
+        turn = self.rng.standard_normal(3) * sigma
+        return v.quat_integrate(attitude, tuple(turn.tolist()), 1.0)
 
     def dropped(self) -> bool:
         """Whether the frame just captured is lost."""
@@ -109,7 +120,10 @@ class Sensing:
         bodies = [r.position for r in state.robots] + ([state.payload.position] if state.payload is not None else [])
         bodies = self.mocap.capture(bodies, noisy)
         payload = bodies[self.n] if state.payload is not None else None
-        return Frame(t, t, payload, tuple(bodies[: self.n]))
+        attitude = None
+        if state.payload is not None and state.payload.attitude is not None:
+            attitude = self.mocap.capture_attitude(state.payload.attitude, noisy)
+        return Frame(t, t, payload, tuple(bodies[: self.n]), attitude)
 
     def _send(self, frame: Frame) -> None:
         if self.mocap.dropped():

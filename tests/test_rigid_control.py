@@ -238,3 +238,35 @@ def test_the_plate_follows_an_attitude_that_turns(tmp_path):
     assert 54.0 < yaw < 60.5
     metrics = run_metrics(load_run(tmp_path / "turn.mcap"), settle=3.0)
     assert metrics["attitude_error_final_deg"] < 5.0
+
+
+def test_a_robots_tracker_gets_a_steadily_turning_payloads_body_rate_from_its_attitudes():
+    """Attitudes received every 10 ms of a body turning at a steady body rate: the tracker's
+    rate is that rate from the second frame on, filtered or not."""
+    from cabletrans_cli.control.track import PayloadTrack
+
+    rate, start = (0.4, -0.3, 1.2), v.quat_from_euler(0.2, -0.1, 0.5)
+    for alpha in (0.0, 0.7):
+        track = PayloadTrack(alpha)
+        for k in range(5):
+            track.update((0.0, 0.0, 0.0), 0.01, v.quat_integrate(start, rate, 0.01 * k) if k else start)
+            if k >= 1:
+                assert np.abs(np.subtract(track.body_rate, rate)).max() <= 1e-9
+
+
+def test_the_plate_hovers_on_what_its_robots_sense(tmp_path):
+    """Sensing: each robot gets the plate's pose from motion capture at 100 Hz (1 mm of position
+    noise, 0.3 deg of attitude noise, 5 ms late) and tracks its velocity and body rate from it;
+    the tilted plate still settles within 1 deg and 5 mm."""
+    import yaml
+
+    data = yaml.safe_load((EXPERIMENTS / "plate_hover_qp.yaml").read_text())
+    data["duration"] = 6.0
+    data["sensing"] = {"mocap": {"rate": 100, "noise": [0.001] * 3, "attitude_noise": 0.005, "latency": 0.005}}
+    path = tmp_path / "sensed.yaml"
+    path.write_text(yaml.safe_dump(data))
+    result = simulate(load_config(path), tmp_path / "sensed.mcap")
+    assert result.status is Outcome.completed and not result.collisions and result.qp_failures == 0
+    assert result.final_payload_error < 0.005
+    metrics = run_metrics(load_run(tmp_path / "sensed.mcap"), settle=4.0)
+    assert metrics["attitude_error_final_deg"] < 1.0

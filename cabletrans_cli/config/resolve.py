@@ -126,6 +126,7 @@ def _sensing(exp: Experiment) -> SensingSettings | None:
         mocap_noise=tuple(m.noise),
         mocap_drop=m.drop,
         mocap_resolution=m.resolution,
+        mocap_attitude_noise=m.attitude_noise,
         radio_delay=s.radio.delay,
         radio_loss=s.radio.loss,
         position_noise=e.position_noise,

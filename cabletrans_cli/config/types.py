@@ -285,6 +285,7 @@ class SensingSettings:
     mocap_noise: Vec = (0.0, 0.0, 0.0)  # m, standard deviation per axis
     mocap_drop: float = 0.0  # probability
     mocap_resolution: float = 0.0  # m; 0: not rounded
+    mocap_attitude_noise: float = 0.0  # rad, per axis of a small rotation (a rigid payload's attitude)
     radio_delay: float = 0.0  # s
     radio_loss: float = 0.0  # probability, per robot and packet
     position_noise: float = 0.0  # m

@@ -19,6 +19,7 @@ class Mocap(Model):
     noise: Triple(0.0, MAX_NOISE) = (0.0, 0.0, 0.0)  # m, standard deviation per axis
     drop: Number(0.0, 1.0) = 0.0  # probability that a frame is lost
     resolution: Number(0.0, 1.0) = 0.0  # m, positions rounded to it (packed positions: 0.001); 0: not rounded
+    attitude_noise: Number(0.0, MAX_NOISE) = 0.0  # rad, per axis of a small rotation: a rigid payload's attitude
 
 
 class Radio(Model):
