@@ -7,7 +7,8 @@ Run from the repository root:
 Cases:
   * the seed example experiments/paper_hover_baseline.yaml as a user runs it (MCAP log at the
     spec's log rate), and the same with logging cut to 1 Hz to show the logging share;
-  * teams of n = 2, 4, 8 robots built from the seed example, to show how the cost scales.
+  * teams of n = 2, 4, 8 robots built from the seed example, to show how the cost scales;
+  * rigid payloads: experiments/plate_hover_qp.yaml and the bar's baseline and QP.
 
 Every run writes its MCAP log to a temporary folder: logging is part of what a user pays.
 The headline is the best of N repeats (least disturbed by other processes on the machine);
@@ -80,6 +81,14 @@ def team_spec(seed, n: int, duration: float):
 def scaling_cases(duration: float) -> list[Case]:
     seed = load_spec(SEED)
     return [Case(f"team of {n}", team_spec(seed, n, duration)) for n in TEAM_SIZES]
+
+
+RIGID = ("plate_hover_qp.yaml", "bar_hover_baseline.yaml", "bar_hover_qp.yaml")
+
+
+def rigid_cases(duration: float) -> list[Case]:
+    return [Case(name.removesuffix(".yaml"), _with(load_spec(ROOT / "experiments" / name), duration=duration))
+            for name in RIGID]
 
 
 def _with(exp, **changes):
@@ -175,8 +184,8 @@ def main(argv: list[str] | None = None) -> int:
     command = command_line()
     print_header(info, command)
 
-    seed, scaling = seed_cases(args.duration), scaling_cases(args.duration)
-    cases = seed + scaling
+    seed, scaling, rigid = seed_cases(args.duration), scaling_cases(args.duration), rigid_cases(args.duration)
+    cases = seed + scaling + rigid
     with tempfile.TemporaryDirectory(prefix="cabletrans-bench-") as tmp:
         folder = Path(tmp)
         # untimed warm-up so lazy imports and first-touch costs do not land in run 1
@@ -216,12 +225,17 @@ def main(argv: list[str] | None = None) -> int:
         f"per simulated second"
     )
     print()
-    setup = max(r["total_best_s"] - r["wall_best_s"] for r in seed_rows + scaling_rows)
+    rigid_rows = [summarise(c) for c in rigid]
+    print("Rigid payloads (the shipped experiments; the rigid-body model's C step):")
+    print()
+    print(table(rigid_rows))
+    print()
+    setup = max(r["total_best_s"] - r["wall_best_s"] for r in seed_rows + scaling_rows + rigid_rows)
     print(
         f"setup + log finalisation outside RunResult.wall_time: "
         f"at most {1e3 * setup:.0f} ms per run"
     )
-    ok = all(r["completed"] for r in seed_rows + scaling_rows)
+    ok = all(r["completed"] for r in seed_rows + scaling_rows + rigid_rows)
     print(f"all runs completed: {'yes' if ok else 'NO'}")
 
     if args.json is not None:
@@ -235,6 +249,7 @@ def main(argv: list[str] | None = None) -> int:
             "scaling_fit_ms_per_sim_s": {"fixed": intercept, "per_robot": slope},
             "seed": seed_rows,
             "scaling": scaling_rows,
+            "rigid": rigid_rows,
         }
         args.json.write_text(json.dumps(report, indent=2) + "\n")
     return 0 if ok else 1
