@@ -72,7 +72,7 @@ def validate(spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML)."
 
         config = load_config(spec, Target.validate)
         payload = "no payload" if config.payload is None else (
-            f"{'rigid ' if config.payload.rigid is not None else ''}payload {config.payload.mass * 1000:g} g")
+            f"{'rigid ' if config.has_rigid_payload else ''}payload {config.payload.mass * 1000:g} g")
         out.print(
             f"[green]ok[/] {escape(str(spec))}: '{escape(config.name)}', {len(config.robots)} robot(s), {payload}, "
             f"{config.duration:g} s, reference {config.reference.type}, allocation {config.controller.allocation.value}",

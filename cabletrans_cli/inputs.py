@@ -74,7 +74,7 @@ def check(config: TeamConfig, source: str, target: Target = Target.sim) -> None:
 def _rigid_payload_problem(config: TeamConfig, target: Target) -> str | None:
     """What cannot run a rigid payload yet: it flies with the Python controllers, on either
     physics, from the air."""
-    if config.payload is None or config.payload.rigid is None:
+    if not config.has_rigid_payload:
         return None
     if target in (Target.sitl, Target.fly):
         return f"payload.type: rigid: `cabletrans {target.value}` does not carry a rigid payload yet (sim does)"

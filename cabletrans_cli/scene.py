@@ -212,8 +212,7 @@ class SceneBuilder:
             cable_lengths=[r.cable.length if r.cable is not None else 1.0 for r in config.robots],
             hyperplanes=[[h.normal for h in r.hyperplanes] if given else [] for r in config.robots],
             ground=config.ground_height,
-            attachments=[r.attachment for r in config.robots]
-            if config.payload is not None and config.payload.rigid is not None else None,
+            attachments=[r.attachment for r in config.robots] if config.has_rigid_payload else None,
         )
 
     def update(

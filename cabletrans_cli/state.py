@@ -22,7 +22,8 @@ class PayloadState(NamedTuple):
 
 
 # The flat layout the C code takes and gives (firmware/host/): 13 values per robot (position,
-# velocity, attitude, body rate), then the payload's 6 (position, velocity).
+# velocity, attitude, body rate), then the payload's 6 (position, velocity; a rigid payload's
+# 13: and its attitude and body rate).
 
 
 def robot_values(robots: Sequence[RobotState]) -> list[float]:
@@ -39,6 +40,9 @@ def robots_from_values(x: Sequence[float], n: int) -> tuple[RobotState, ...]:
     ])
 
 
-def payload_from_values(x: Sequence[float], k: int) -> PayloadState:
-    """The payload's state from flat values, 6 from x[k]."""
+def payload_from_values(x: Sequence[float], k: int, rigid: bool = False) -> PayloadState:
+    """The payload's state from flat values, 6 from x[k] (a rigid payload's 13)."""
+    if rigid:
+        return PayloadState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]),
+                            (x[k + 6], x[k + 7], x[k + 8], x[k + 9]), (x[k + 10], x[k + 11], x[k + 12]))
     return PayloadState((x[k], x[k + 1], x[k + 2]), (x[k + 3], x[k + 4], x[k + 5]))

@@ -327,6 +327,10 @@ class TeamConfig:
         return self.payload is not None
 
     @property
+    def has_rigid_payload(self) -> bool:
+        return self.payload is not None and self.payload.rigid is not None
+
+    @property
     def starts_on_ground(self) -> bool:
         """A payload team with a body resting on the ground at the start (the hybrid physics
         only): the run is then the whole flight, from the floor and back, and `sim` flies it

@@ -271,8 +271,7 @@ class QpAllocator:
 def make_allocator(config: TeamConfig):
     """A fresh allocator for one robot's controller instance."""
     n = len(config.robots)
-    rigid = config.payload is not None and config.payload.rigid is not None
-    attachments = [r.attachment for r in config.robots] if rigid else None
+    attachments = [r.attachment for r in config.robots] if config.has_rigid_payload else None
     if config.controller.allocation is AllocationMethod.min_norm:
         return MinNorm(n, attachments)
     qp = config.controller.qp

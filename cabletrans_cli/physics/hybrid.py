@@ -47,7 +47,7 @@ class HybridTeam:
         self.names = config.robot_names
         self.robot_models: list[RobotModel] = [r.model for r in config.robots]
         self.has_payload = config.payload is not None
-        self.rigid = self.has_payload and config.payload.rigid is not None
+        self.rigid = config.has_rigid_payload
         self.model = mujoco.MjModel.from_xml_string(mjcf(config))
         self.data = mujoco.MjData(self.model)
         m = self.model
@@ -194,11 +194,7 @@ class HybridTeam:
         """The state at time t (s) and the last step's forces from a row's values."""
         n = len(self.names)
         robots = robots_from_values(x, n)
-        payload = payload_from_values(x, 13 * n) if self.has_payload else None
-        if self.rigid:
-            k = 13 * n
-            payload = payload._replace(attitude=(x[k + 6], x[k + 7], x[k + 8], x[k + 9]),
-                                       body_rate=(x[k + 10], x[k + 11], x[k + 12]))
+        payload = payload_from_values(x, 13 * n, self.rigid) if self.has_payload else None
         k, end = self.native.state_size, self._tensions_row
         produced = tuple([(x[j + 4], x[j + 5], x[j + 6], x[j + 7]) for j in self._force_rows])
         forces = Forces(

@@ -60,8 +60,7 @@ class NativeTeam:
 
     @classmethod
     def from_config(cls, config: TeamConfig) -> tuple["NativeTeam", State]:
-        rigid = config.payload is not None and config.payload.rigid is not None
-        team, state = (RigidTeam if rigid else Team).from_config(config)
+        team, state = (RigidTeam if config.has_rigid_payload else Team).from_config(config)
         native = cls(team, config.physics_step)
         native._load(state)
         return native, state
@@ -107,10 +106,7 @@ class NativeTeam:
         tensions, a0 = (), None
         f = self._state_size
         if self.has_payload:
-            payload = payload_from_values(x, k)
-            if self.rigid:
-                payload = payload._replace(attitude=(x[k + 6], x[k + 7], x[k + 8], x[k + 9]),
-                                           body_rate=(x[k + 10], x[k + 11], x[k + 12]))
+            payload = payload_from_values(x, k, self.rigid)
             start = k + self._payload_size
             cables = range(start, start + 6 * n, 6)
             directions = tuple([(x[j], x[j + 1], x[j + 2]) for j in cables])

@@ -297,8 +297,7 @@ def payload_rotations(run: Run) -> np.ndarray | None:
     """A rigid payload's attitude at each of payload_positions' samples, [T, 3, 3] (body to
     world); None for a point mass."""
     frame = run.frames.get("payload")
-    if frame is None or "qw" not in frame or run.config is None or run.config.payload is None \
-            or run.config.payload.rigid is None:
+    if frame is None or "qw" not in frame or run.config is None or not run.config.has_rigid_payload:
         return None
     q = _latest(frame)[["qx", "qy", "qz", "qw"]].to_numpy(dtype=float)
     return rotation_matrices(q / np.linalg.norm(q, axis=1, keepdims=True))
