@@ -30,7 +30,7 @@ from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.model import RobotModel
 from cabletrans_cli.physics.motors import Motors
 from cabletrans_cli.physics.state import State
-from cabletrans_cli.physics.taut import Team, rotate_robot
+from cabletrans_cli.physics.taut import Team, rotate_robot, turn_cable
 from cabletrans_cli.state import PayloadState, RobotState
 from cabletrans_cli.vec3 import Mat, Quat, Vec
 
@@ -156,10 +156,8 @@ class RigidTeam(Team):
         qs, ws, turned = [], [], []
         for q, w, dw, robot, model, torque in zip(state.cable_directions, state.cable_rates, dws, state.robots,
                                                   self.robots, torques):
-            wx, wy, wz = w[0] + dt * dw[0], w[1] + dt * dw[1], w[2] + dt * dw[2]
-            along = wx * q[0] + wy * q[1] + wz * q[2]  # keep w perpendicular to q against rounding
-            w = (wx - along * q[0], wy - along * q[1], wz - along * q[2])
-            qs.append(v.rotate_about(q, (dt * w[0], dt * w[1], dt * w[2])))
+            q, w = turn_cable(q, w, dw, dt)
+            qs.append(q)
             ws.append(w)
             turned.append(rotate_robot(model, robot, torque, dt))
         new_state = State(state.t + dt, (), PayloadState(p0, v0, attitude, spin), tuple(qs), tuple(ws))

@@ -163,10 +163,7 @@ class Team:
         for model, l, q, w, dw, robot, torque in zip(
             self.robots, self.cable_lengths, state.cable_directions, state.cable_rates, dws, state.robots, torques
         ):
-            wx, wy, wz = w[0] + dt * dw[0], w[1] + dt * dw[1], w[2] + dt * dw[2]
-            along = wx * q[0] + wy * q[1] + wz * q[2]  # keep w perpendicular to q against rounding
-            w = (wx - along * q[0], wy - along * q[1], wz - along * q[2])
-            q = v.rotate_about(q, (dt * w[0], dt * w[1], dt * w[2]))
+            q, w = turn_cable(q, w, dw, dt)
             qs.append(q)
             ws.append(w)
             attitude, rate = rotate_robot(model, robot, torque, dt)
@@ -191,6 +188,15 @@ class Team:
             attitude, rate = rotate_robot(model, robot, torque, dt)
             robots.append(RobotState(pos, vel, attitude, rate))
         return State(state.t + dt, tuple(robots))
+
+
+def turn_cable(q: Vec, w: Vec, dw: Vec, dt: float) -> tuple[Vec, Vec]:
+    """A cable's rate advanced by its angular acceleration dw over dt (kept perpendicular to q
+    against rounding), then its direction q turned by the new rate: (q, w) after the step."""
+    wx, wy, wz = w[0] + dt * dw[0], w[1] + dt * dw[1], w[2] + dt * dw[2]
+    along = wx * q[0] + wy * q[1] + wz * q[2]
+    w = (wx - along * q[0], wy - along * q[1], wz - along * q[2])
+    return v.rotate_about(q, (dt * w[0], dt * w[1], dt * w[2])), w
 
 
 def rotate_robot(model: RobotModel, robot: RobotState, torque: Vec, dt: float) -> tuple[Quat, Vec]:

@@ -100,7 +100,7 @@ static void solve_sym(const double *m, const double *b, double *x) {
 }
 
 /* a cable's rate advanced by its angular acceleration dw over dt (kept perpendicular to q
-   against rounding), then its direction q turned by the new rate (taut.Team._step_with_payload) */
+   against rounding), then its direction q turned by the new rate (physics/taut.py turn_cable) */
 static void turn_cable(double *q, double *w, const double *dw, double dt) {
   const double wx = w[0] + dt * dw[0], wy = w[1] + dt * dw[1], wz = w[2] + dt * dw[2];
   const double along = wx * q[0] + wy * q[1] + wz * q[2];
