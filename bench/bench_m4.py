@@ -5,7 +5,8 @@ instruction, calibrated on kernels of known length).
 Run from the repository root (needs gcc-arm-none-eabi, libnewlib-arm-none-eabi and
 qemu-system-arm; the counter is ../shared/tools/m4count, or the folder $M4COUNT names):
 
-    python bench/bench_m4.py [--solves 2000] [--ticks 1000] [--teams 2 3 5 10] [--json PATH] [--check]
+    python bench/bench_m4.py [--solves 2000] [--ticks 1000] [--teams 2 3 5 10]
+                             [--rigid plate_figure8_qp bar_hover_qp] [--json PATH] [--check]
 
 1. The seed example's QP (bench_firmware.py's problem: 2 robots, one given hyperplane each, F
    the payload weight plus a drifting perturbation), warm (the active set and its factor kept
@@ -15,6 +16,8 @@ qemu-system-arm; the counter is ../shared/tools/m4count, or the folder $M4COUNT 
    recorded through the firmware's bindings (every robot's ct_input at every tick, the taut-cable
    physics), then every robot replays it on the M4 (bench/firmware/m4_tick.c): median, p99 and
    worst tick over all of them, and how often the active set changed.
+3. The same for the shipped rigid-payload experiments (the payload's attitude loop, Eq. (3)
+   with the QP's moment rows), recorded on the rigid-body physics.
 
 Both drivers are built with the firmware Makefile's own flags for the Crazyflie. With --check,
 exits 1 if the seed's warm solve takes more than 500 instructions (median), a tick more than
@@ -41,12 +44,13 @@ from common import (ROOT, command_line, machine, markdown_table, print_header, r
 
 sys.path.insert(0, str(ROOT))  # run as a script from a checkout
 
-from cabletrans_cli.config import resolve  # noqa: E402
+from cabletrans_cli.config import Implementation, resolve  # noqa: E402
 from cabletrans_cli.control.interface import Measurement  # noqa: E402
 from cabletrans_cli.control.trajectory import make_trajectory  # noqa: E402
 from cabletrans_cli.firmware.controllers import FirmwarePayloadController  # noqa: E402
 from cabletrans_cli.firmware.native import ffi  # noqa: E402
-from cabletrans_cli.physics import Team  # noqa: E402
+from cabletrans_cli.inputs import load_config  # noqa: E402
+from cabletrans_cli.physics import make_physics  # noqa: E402
 from cabletrans_cli.spec import parse_spec  # noqa: E402
 
 FIRMWARE = ROOT / "firmware"
@@ -108,8 +112,8 @@ def seed_qp(args, build: Path) -> list[dict]:
     write_seed_header(seed_problem(), build / "seed_data.h")
     rows = []
     for start, warm in (("warm", 1), ("cold", 0)):
-        row = count([DRIVERS / "m4_seed_qp.c", FIRMWARE / "src" / "qp.c"], args.solves, {"WARM": warm},
-                    [FIRMWARE / "include", FIRMWARE / "src", DRIVERS, build])
+        row = count([DRIVERS / "m4_seed_qp.c", FIRMWARE / "src" / "qp.c", FIRMWARE / "src" / "wrench.c"],
+                    args.solves, {"WARM": warm}, [FIRMWARE / "include", FIRMWARE / "src", DRIVERS, build])
         rows.append({"start": start, **row})
     return rows
 
@@ -133,11 +137,11 @@ def team_config(n: int):
     return resolve(parse_spec(yaml.safe_dump(spec), source=f"team of {n}"))
 
 
-def record(n: int, ticks: int, build: Path) -> dict:
+def record(config, ticks: int, build: Path) -> dict:
     """Fly the team `ticks` control ticks with the firmware's controllers (through their
     bindings) on the taut-cable physics; write every robot's parameters and inputs."""
-    config = team_config(n)
-    team, state = Team.from_config(config)
+    n = len(config.robots)
+    team, state = make_physics(config)
     controllers = [FirmwarePayloadController(config, i) for i in range(n)]
     trajectory = make_trajectory(config.reference)
     inputs: list[list[bytes]] = [[] for _ in range(n)]
@@ -158,7 +162,7 @@ def record(n: int, ticks: int, build: Path) -> dict:
             not_solved += allocation.status != "solved"
             motors.append(command.motor_forces)
         state, _ = team.step(state, motors, config.physics_step, config.control_substeps)
-    params, records = build / f"params_{n}.bin", build / f"inputs_{n}.bin"
+    params, records = build / f"params_{config.name}.bin", build / f"inputs_{config.name}.bin"
     params.write_bytes(b"".join(bytes(ffi.buffer(c.params)) for c in controllers))
     records.write_bytes(b"".join(b for robot in inputs for b in robot))
     return {"params": params, "inputs": records, "active_set_changes": changes, "host_not_solved": not_solved,
@@ -167,8 +171,12 @@ def record(n: int, ticks: int, build: Path) -> dict:
 
 def ticks(args, build: Path) -> list[dict]:
     rows = []
-    for n in args.teams:
-        run = record(n, args.ticks, build)
+    configs = [team_config(n) for n in args.teams]
+    configs += [load_config(ROOT / "experiments" / f"{name}.yaml", implementation=Implementation.firmware)
+                for name in args.rigid]
+    for config in configs:
+        n = len(config.robots)
+        run = record(config, args.ticks, build)
         row = count([DRIVERS / "m4_tick.c", *firmware_sources()], n * args.ticks,
                     {"PARAMS": f'"{run.pop("params")}"', "INPUTS": f'"{run.pop("inputs")}"', "TICKS": args.ticks,
                      "PARAMS_SIZE": ffi.sizeof("ct_params"), "INPUT_SIZE": ffi.sizeof("ct_input")},
@@ -178,9 +186,9 @@ def ticks(args, build: Path) -> list[dict]:
         spans = row["driver"]
         offset = spans["min"] - row["min"]
         if (spans["median"] - offset, spans["max"] - offset) != (row["median"], row["max"]):
-            raise SystemExit(f"team of {n}: the driver's spans do not match the counter's ({spans}, {row})")
+            raise SystemExit(f"{config.name}: the driver's spans do not match the counter's ({spans}, {row})")
         row["p99"] = spans["p99"] - offset
-        rows.append({"robots": n, **row, **run})
+        rows.append({"run": config.name, "robots": n, **row, **run})
     return rows
 
 
@@ -198,9 +206,9 @@ def seed_table(rows: list[dict]) -> str:
 
 def tick_table(rows: list[dict]) -> str:
     return markdown_table(
-        "| robots | QP rows | ticks | median | p99 | max | max, % of 2 ms | active-set changes | "
+        "| run | robots | QP rows | ticks | median | p99 | max | max, % of 2 ms | active-set changes | "
         "solved | stopped by the work bound | fallbacks | iterations, max |",
-        (f"| {r['robots']} | {r['qp_rows']} | {r['calls']} | {r['median']} | {r['p99']} | {r['max']} | "
+        (f"| {r['run']} | {r['robots']} | {r['qp_rows']} | {r['calls']} | {r['median']} | {r['p99']} | {r['max']} | "
          f"{100.0 * r['max'] / 336_000:.1f} | {r['active_set_changes']} | {r['driver']['solved']} | "
          f"{r['calls'] - r['driver']['solved'] - r['driver']['infeasible']} | {r['driver']['fallbacks']} | "
          f"{r['driver']['iterations_max']} |" for r in rows),
@@ -217,9 +225,9 @@ def failures(seed: list[dict], teams: list[dict]) -> list[str]:
             out.append(f"the seed's {r['start']} QP failed {r['calls'] - r['driver']['solved']} solves")
     for r in teams:
         if r["max"] > TICK_LIMIT:
-            out.append(f"a tick of {r['robots']} robots takes {r['max']} instructions, over {TICK_LIMIT}")
+            out.append(f"a tick of {r['run']} takes {r['max']} instructions, over {TICK_LIMIT}")
         if r["driver"]["infeasible"]:
-            out.append(f"{r['driver']['infeasible']} ticks of {r['robots']} robots were reported infeasible")
+            out.append(f"{r['driver']['infeasible']} ticks of {r['run']} were reported infeasible")
     return out
 
 
@@ -232,13 +240,15 @@ def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--solves", type=int, default=2000, help="timed seed QP solves per start")
     parser.add_argument("--ticks", type=int, default=1000, help="recorded control ticks per team")
-    parser.add_argument("--teams", type=int, nargs="+", default=[2, 3, 5, 10])
+    parser.add_argument("--teams", type=int, nargs="*", default=[2, 3, 5, 10])
+    parser.add_argument("--rigid", nargs="*", default=["plate_figure8_qp", "bar_hover_qp"],
+                        help="shipped rigid-payload experiments (experiments/NAME.yaml) to replay")
     parser.add_argument("--json", type=Path)
     parser.add_argument("--check", action="store_true", help="exit 1 when a bound is broken")
     args = parser.parse_args(argv)
     if args.solves < 1 or args.ticks < 1 or any(not 2 <= n <= 10 for n in args.teams):
         parser.error("--solves and --ticks take 1 or more, --teams 2 to 10")
-    if max(args.teams) * args.ticks > 20_000:
+    if max(args.teams, default=0) * args.ticks > 20_000:
         parser.error("the counter times at most 20,000 calls: teams x ticks must stay within it")
     info = machine(**tools())
     print_header(info, command_line(), f"{info['arm_gcc']}, {info['qemu']}, ")

@@ -102,7 +102,7 @@ class FastForward:
         kinds, refs, tracked, payload_references = [], [], [], []
         for now in times:
             references, reference = director.references(now)
-            k, r = self.team.commands(references)
+            k, r = self.team.commands(references, now)
             kinds += k
             refs += r
             tracked += reference.position if reference is not None else _NONE

@@ -40,6 +40,13 @@ def robots_from_values(x: Sequence[float], n: int) -> tuple[RobotState, ...]:
     ])
 
 
+def payload_values(payload: PayloadState) -> list[float]:
+    """The payload's state as flat values: 6, a rigid payload's 13."""
+    if payload.attitude is None:
+        return [*payload.position, *payload.velocity]
+    return [*payload.position, *payload.velocity, *payload.attitude, *payload.body_rate]
+
+
 def payload_from_values(x: Sequence[float], k: int, rigid: bool = False) -> PayloadState:
     """The payload's state from flat values, 6 from x[k] (a rigid payload's 13)."""
     if rigid:

@@ -1,7 +1,7 @@
 # cabletrans firmware: host library and Cortex-M4F (Crazyflie STM32F405) build with size report.
 CFLAGS_COMMON = -std=c99 -O2 -Wall -Wextra -Wpedantic -Wshadow -Wdouble-promotion -Wconversion \
                 -Wno-sign-conversion -fno-math-errno -Werror -Iinclude
-SOURCES = src/controller.c src/allocation.c src/qp.c src/vars.c
+SOURCES = src/controller.c src/allocation.c src/wrench.c src/qp.c src/vars.c
 HOST_SOURCES = $(SOURCES) host/team.c host/mujoco_step.c host/fast_forward.c host/taut_step.c  # the simulator's side: host only, never on board
 ARM_CC = arm-none-eabi-gcc
 ARM_FLAGS = -mcpu=cortex-m4 -mthumb -mfpu=fpv4-sp-d16 -mfloat-abi=hard -ffunction-sections -fdata-sections

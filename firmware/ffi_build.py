@@ -13,7 +13,7 @@ from pathlib import Path
 from cffi import FFI
 
 HERE = Path(__file__).resolve().parent
-SOURCES = ["src/controller.c", "src/allocation.c", "src/qp.c", "src/vars.c", "host/team.c", "host/mujoco_step.c", "host/fast_forward.c", "host/taut_step.c"]
+SOURCES = ["src/controller.c", "src/allocation.c", "src/wrench.c", "src/qp.c", "src/vars.c", "host/team.c", "host/mujoco_step.c", "host/fast_forward.c", "host/taut_step.c"]
 HEADERS = ["include/cabletrans.h", "include/cabletrans_vars.h", "host/team.h", "host/mujoco_step.h", "host/fast_forward.h", "host/taut_step.h"]
 TABLE = HERE / "include" / "cabletrans_vars.def"
 

@@ -25,7 +25,8 @@ def test_m4_benchmark_counts_the_seed_qp_and_recorded_ticks(tmp_path, monkeypatc
     import bench_m4
 
     out = tmp_path / "m4.json"
-    assert bench_m4.main(["--solves", "200", "--ticks", "100", "--teams", "2", "5", "--json", str(out)]) == 0
+    assert bench_m4.main(["--solves", "200", "--ticks", "100", "--teams", "2", "5", "--rigid", "plate_figure8_qp",
+                          "--json", str(out)]) == 0
     result = json.loads(out.read_text())
     seed = {r["start"]: r for r in result["seed_qp"]}
     for r in seed.values():
@@ -38,5 +39,6 @@ def test_m4_benchmark_counts_the_seed_qp_and_recorded_ticks(tmp_path, monkeypatc
         # the work bound stops a cold start's solve; the ticks after it go on and solve
         assert r["driver"]["solved"] >= 0.9 * r["calls"]
         assert r["min"] <= r["median"] <= r["p99"] <= r["max"]
-    small, large = (r["median"] for r in result["ticks"])
+    small, large, plate = (r["median"] for r in result["ticks"])
     assert small < large  # the tick grows with the team (its QP rows)
+    assert result["ticks"][2]["run"] == "plate_figure8_qp" and result["ticks"][2]["driver"]["fallbacks"] == 0

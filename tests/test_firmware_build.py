@@ -11,7 +11,7 @@ import pytest
 FIRMWARE = Path(__file__).resolve().parent.parent / "firmware"
 # One robot's controller, linked with libm and start-up code as on the STM32F405
 # (1 MB flash, 192 kB RAM, shared with the rest of the Crazyflie firmware).
-FLASH_BUDGET = 24 * 1024  # bytes, text + data
+FLASH_BUDGET = 28 * 1024  # bytes, text + data
 RAM_BUDGET = 12 * 1024  # bytes, data + bss
 # The controller runs on the stabilizer task's 1,800 B stack: less the task's own frames above
 # it (stabilizerTask 88, the controller dispatch 8, the glue's controllerOutOfTree 40) and an
@@ -87,7 +87,7 @@ def deepest_chains(folder: Path) -> dict[str, tuple[int, list[str]]]:
 def test_a_controller_tick_fits_the_stabilizer_tasks_stack(optimisation, tmp_path):
     flags = ["-std=c99", optimisation, "-fno-math-errno", f"-I{FIRMWARE / 'include'}", "-mcpu=cortex-m4", "-mthumb",
              "-mfpu=fpv4-sp-d16", "-mfloat-abi=hard", "-fstack-usage", "-fcallgraph-info=su"]
-    for source in ("controller", "allocation", "qp"):
+    for source in ("controller", "allocation", "wrench", "qp"):
         subprocess.run(["arm-none-eabi-gcc", *flags, "-c", str(FIRMWARE / "src" / f"{source}.c"),
                         "-o", str(tmp_path / f"{source}.o")], check=True, cwd=tmp_path)
     chains = deepest_chains(tmp_path)

@@ -586,14 +586,16 @@ def test_the_interface_doc_lists_the_table(table):
         return str(int(x)) if x == int(x) and abs(x) < 1e6 else f"{x:.6g}"
 
     for p in table.params:
-        if p.group == "ctrlHyperplanes":
-            continue  # documented as the pattern rRhK{x,y,z,a}
+        if p.group == "ctrlHyperplanes" or (p.group == "ctrlRigid" and p.name[0] == "r"):
+            continue  # documented as the patterns rRhK{x,y,z,a} and rR{x,y,z}
         access = "RO" if p.readonly else "RW"
         row = f"| `{p.full_name}` | {p.type.name.lower()} | {access} | {shown(p.default)} | {shown(p.minimum)} … {shown(p.maximum)} |"
         assert row in doc, row
     for var in table.logs:
         assert f"| `{var.full_name}` | {var.type.name.lower()} |" in doc, var.full_name
     assert "`ctrlHyperplanes.n0` … `ctrlHyperplanes.n9`" in doc and "ctrlHyperplanes.r9h3a" in doc
+    assert "`ctrlRigid.rRx`, `rRy`, `rRz` (R 0-9)" in doc
+    assert len([p for p in table.params if p.group == "ctrlRigid" and p.name[0] == "r"]) == 10 * 3
     planes = [p for p in table.params if p.group == "ctrlHyperplanes"]
     assert len(planes) == 10 + 10 * 4 * 4
 

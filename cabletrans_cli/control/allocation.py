@@ -21,31 +21,44 @@ class Wrench:
     """The seed's Eq. (3) for a rigid payload with cables attached at r_i (body frame):
     P [R0^T mu_1; ...; R0^T mu_n] = [R0^T F_d; M_d], P = [I ... I; hat(r_1) ... hat(r_n)].
 
-    Where P has not full rank (attachments on one line: no moment about it), the target is
-    taken as its projection onto what the cables can exert."""
+    About the attachment points' centroid c (arms d_i = r_i - c, sum d_i = 0) the force and the
+    moment decouple: sum mu_i = F_d and sum d_i x R0^T mu_i = M_d - c x R0^T F_d, the moment
+    rows' Gram matrix being J = sum |d_i|^2 I - d_i d_i^T, fixed by the attachments. Where J is
+    singular (points on a line: no moment about it; all at one point: none), the moment about
+    c that the cables cannot exert is dropped and the force kept, as the firmware does
+    (firmware/src/wrench.c)."""
+
+    RANK_FLOOR = 1e-5  # J's eigenvalues below this share of the largest count as zero
 
     def __init__(self, attachments: Sequence[Vec]):
         self.attachments = [tuple(float(c) for c in r) for r in attachments]
-        n = len(self.attachments)
-        P = np.zeros((6, 3 * n))
-        for i, r in enumerate(self.attachments):
-            P[:3, 3 * i : 3 * i + 3] = np.eye(3)
-            P[3:, 3 * i : 3 * i + 3] = hat(r)
-        self.pinv = np.linalg.pinv(P)  # P^T (P P^T)^+: the minimum-norm solution's map
-        self.reachable = P @ self.pinv  # the projection onto P's range
+        r = np.array(self.attachments, dtype=float)
+        self.centroid = r.mean(axis=0)
+        self.arms = r - self.centroid
+        J = sum(np.dot(d, d) * np.eye(3) - np.outer(d, d) for d in self.arms)
+        lam, V = np.linalg.eigh(J)
+        kept = lam > self.RANK_FLOOR * max(lam.max(), 0.0)
+        self.inverse = (V[:, kept] / lam[kept]) @ V[:, kept].T  # J^+
+        self.range = V[:, kept] @ V[:, kept].T  # J J^+: the moments about c the cables can exert
+
+    def _about_centroid(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """(R0, R0^T F_d, M_d - c x R0^T F_d)."""
+        R = np.array(v.quat_to_matrix(attitude)).reshape(3, 3)
+        body_force = R.T @ np.asarray(force, dtype=float)
+        return R, body_force, np.asarray(moment, dtype=float) - np.cross(self.centroid, body_force)
 
     def target(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(R0, the force and the moment the cables can exert closest to (F_d, M_d): world force,
-        body moment)."""
-        R = np.array(v.quat_to_matrix(attitude)).reshape(3, 3)
-        w = self.reachable @ np.concatenate([R.T @ np.asarray(force), np.asarray(moment)])
-        return R, R @ w[:3], w[3:]
+        body moment about the payload's centre)."""
+        R, body_force, about = self._about_centroid(force, moment, attitude)
+        return R, np.asarray(force, dtype=float), self.range @ about + np.cross(self.centroid, body_force)
 
     def min_norm(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[Vec, ...]:
-        """Seed Eq. (4): mu_i = R0 (P^+ [R0^T F_d; M_d])_i."""
-        R = np.array(v.quat_to_matrix(attitude)).reshape(3, 3)
-        body = self.pinv @ np.concatenate([R.T @ np.asarray(force), np.asarray(moment)])
-        return tuple(tuple((R @ body[3 * i : 3 * i + 3]).tolist()) for i in range(len(self.attachments)))
+        """Seed Eq. (4), the minimum-norm solution: mu_i = R0 (R0^T F_d / n + (J^+ M_c) x d_i)."""
+        R, body_force, about = self._about_centroid(force, moment, attitude)
+        z = self.inverse @ about
+        share = body_force / len(self.attachments)
+        return tuple(tuple((R @ (share + np.cross(z, d))).tolist()) for d in self.arms)
 
 
 def hat(r: Sequence[float]) -> np.ndarray:

@@ -18,7 +18,7 @@ With the attachment point at the centre and no moment asked for, it is the point
 from __future__ import annotations
 
 from cabletrans_cli import vec3 as v
-from cabletrans_cli.config import AttitudeGains
+from cabletrans_cli.config import AttitudeGains, RigidBody
 from cabletrans_cli.control.cascade import PayloadController
 from cabletrans_cli.control.interface import ControlOutput, Measurement
 from cabletrans_cli.control.lee import finish
@@ -45,6 +45,12 @@ def attitude_moment(attitude: Quat, body_rate: Vec, target: Quat, target_rate: V
 def reference_attitude(attitude: Quat, rate: Vec, t: float) -> Quat:
     """The reference attitude at time t (s): `attitude` turned at the steady body rate `rate`."""
     return v.quat_integrate(attitude, rate, t) if any(rate) else attitude
+
+
+def held_attitude(body: RigidBody, t: float) -> tuple[Quat, Vec]:
+    """What a rigid payload's attitude loop holds at time t (s): the reference attitude and its
+    steady body rate (rad/s)."""
+    return reference_attitude(body.held_attitude, body.held_rate, t), body.held_rate
 
 
 class RigidPayloadController(PayloadController):

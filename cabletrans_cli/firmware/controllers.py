@@ -10,6 +10,7 @@ import time
 
 from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.control.interface import ControlOutput, Measurement
+from cabletrans_cli.control.rigid import held_attitude
 from cabletrans_cli.control.trajectory import Reference
 from cabletrans_cli.firmware import io
 from cabletrans_cli.firmware.native import ffi, lib
@@ -39,15 +40,19 @@ class FirmwareLeeController(_FirmwareController):
 
 
 class FirmwarePayloadController(_FirmwareController):
-    """ct_payload_update: the payload cascade with min-norm or QP allocation."""
+    """ct_payload_update: the payload cascade with min-norm or QP allocation (with a rigid
+    payload's attitude loop and Eq. 3)."""
 
     def __init__(self, config: TeamConfig, index: int):
         super().__init__(config, index)
         self.method = config.controller.allocation.value
         self.team_size = len(config.robots)
+        self.body = config.payload.rigid
 
     def update(self, t: float, measurement: Measurement, reference: Reference) -> ControlOutput:
         self._pack(measurement, reference)
+        if self.body is not None:
+            io.set_attitude_reference(self.input, *held_attitude(self.body, t))
         start = time.perf_counter_ns()
         lib.ct_payload_update(self.params, self.state, self.input, self.output)
         elapsed_us = (time.perf_counter_ns() - start) / 1000.0

@@ -9,7 +9,7 @@ import math
 from cabletrans_cli.control.interface import Allocation, Command, Measurement
 from cabletrans_cli.firmware.native import allocation_status
 from cabletrans_cli.state import RobotState
-from cabletrans_cli.vec3 import Vec
+from cabletrans_cli.vec3 import Quat, Vec
 
 
 def set_vec(target, values) -> None:
@@ -20,12 +20,15 @@ def vec(c) -> Vec:
     return (c.x, c.y, c.z)
 
 
+def set_quat(target, values) -> None:
+    target.x, target.y, target.z, target.w = values
+
+
 def set_robot(inp, r: RobotState) -> None:
     """ct_input's own state."""
     set_vec(inp.position, r.position)
     set_vec(inp.velocity, r.velocity)
-    a = inp.attitude
-    a.x, a.y, a.z, a.w = r.attitude
+    set_quat(inp.attitude, r.attitude)
     set_vec(inp.body_rate, r.body_rate)
 
 
@@ -35,6 +38,9 @@ def set_measurement(inp, m: Measurement) -> None:
     if m.payload is not None:
         set_vec(inp.payload_position, m.payload.position)
         set_vec(inp.payload_velocity, m.payload.velocity)
+        if m.payload.attitude is not None:  # a rigid payload's
+            set_quat(inp.payload_attitude, m.payload.attitude)
+            set_vec(inp.payload_body_rate, m.payload.body_rate)
     team = inp.team_positions
     for k, p in enumerate(m.team):
         set_vec(team[k], p)
@@ -48,6 +54,12 @@ def set_reference(inp, position: Vec, velocity: Vec, acceleration: Vec, yaw: flo
     inp.ref_yaw = yaw
 
 
+def set_attitude_reference(inp, attitude: Quat, body_rate: Vec) -> None:
+    """ct_input's reference attitude of a rigid payload, turning at the steady body_rate."""
+    set_quat(inp.ref_attitude, attitude)
+    set_vec(inp.ref_body_rate, body_rate)
+
+
 SETPOINT_NUMBERS = ("mode_x", "mode_y", "mode_z", "mode_roll", "mode_pitch", "mode_yaw", "mode_quat",
                     "roll", "pitch", "yaw", "yaw_rate", "thrust")
 
@@ -59,8 +71,7 @@ def set_setpoint(c, sp) -> None:
     set_vec(c.position, sp.position)
     set_vec(c.velocity, sp.velocity)
     set_vec(c.acceleration, sp.acceleration)
-    q = c.quaternion
-    q.x, q.y, q.z, q.w = sp.quaternion
+    set_quat(c.quaternion, sp.quaternion)
     c.velocity_body = int(sp.velocity_body)
 
 

@@ -11,6 +11,7 @@ from cabletrans_cli.firmware._native import ffi, lib
 
 MAX_ROBOTS = lib.CT_MAX_ROBOTS  # team size
 MAX_HYPERPLANES = lib.CT_MAX_HYPERPLANES  # given hyperplanes per robot
+RIGID_MAX_ROBOTS = lib.CT_RIGID_MAX_ROBOTS  # team size with a rigid payload
 
 QP_STATUS = {
     lib.CT_QP_SOLVED: SOLVED,
@@ -34,4 +35,4 @@ def allocation_status(status: int, fallback: int, finite: bool = True) -> str:
 
 
 
-__all__ = ["FALLBACK", "MAX_HYPERPLANES", "MAX_ROBOTS", "QP_STATUS", "allocation_status", "ffi", "lib"]
+__all__ = ["FALLBACK", "MAX_HYPERPLANES", "MAX_ROBOTS", "QP_STATUS", "RIGID_MAX_ROBOTS", "allocation_status", "ffi", "lib"]

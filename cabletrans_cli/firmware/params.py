@@ -15,7 +15,7 @@ from typing import Iterator
 from cabletrans_cli.config import AllocationMethod, PayloadAcceleration, Saturation, TeamConfig
 from cabletrans_cli.errors import InputError
 from cabletrans_cli.firmware import table as tv
-from cabletrans_cli.firmware.native import MAX_HYPERPLANES, MAX_ROBOTS, ffi, lib
+from cabletrans_cli.firmware.native import MAX_HYPERPLANES, MAX_ROBOTS, RIGID_MAX_ROBOTS, ffi, lib
 
 _ACCELERATION = {
     PayloadAcceleration.reference: lib.CT_ACC_REFERENCE,
@@ -65,6 +65,14 @@ def _fields(config: TeamConfig, index: int) -> Iterator[tuple[str, float, str]]:
     yield "payload_velocity_alpha", controller.payload_velocity_filter, "controller.payload_velocity_filter"
     yield "payload_acceleration_alpha", controller.payload_acceleration_filter, "controller.payload_acceleration_filter"
     yield "allocation", _ALLOCATION[controller.allocation], "controller.allocation"
+    body = config.payload.rigid
+    if body is not None:
+        yield "payload_type", lib.CT_PAYLOAD_RIGID, "payload.type"
+        yield from _vector("payload_inertia", body.inertia[::4], "payload.inertia")  # principal moments
+        yield from _vector("payload_kr", gains.payload_attitude.kr, "controller.gains.payload_attitude.kr")
+        yield from _vector("payload_komega", gains.payload_attitude.komega, "controller.gains.payload_attitude.komega")
+        for j, other in enumerate(config.robots):  # each robot solves the whole team's Eq. (3)
+            yield from _vector(f"attachments[{j}]", other.attachment, f"robots[{j}].attachment")
     for j, other in enumerate(config.robots):  # each robot solves the whole team's QP
         yield f"hyperplane_count[{j}]", len(other.hyperplanes), f"robots[{j}].hyperplanes"
         for k, plane in enumerate(other.hyperplanes):
@@ -82,7 +90,7 @@ def _fields(config: TeamConfig, index: int) -> Iterator[tuple[str, float, str]]:
     yield "qp_max_iterations", qp.max_iterations, "controller.qp.max_iterations"
 
 
-_TEAM_ROW = re.compile(r"hyperplanes?(?:_count)?\[(\d+)\]")  # ct_params members with a row per robot
+_TEAM_ROW = re.compile(r"(?:hyperplanes?(?:_count)?|attachments)\[(\d+)\]")  # ct_params members with a row per robot
 
 
 def _named(config: TeamConfig) -> Iterator[tuple[str, float, str]]:
@@ -106,6 +114,8 @@ def check_limits(config: TeamConfig, source: str = "spec") -> None:
     n = len(config.robots)
     if n > MAX_ROBOTS:
         raise InputError(f"{source}: robots: the firmware flies at most {MAX_ROBOTS} robots (got {n})")
+    if config.has_rigid_payload and n > RIGID_MAX_ROBOTS:
+        raise InputError(f"{source}: robots: the firmware carries a rigid payload with at most {RIGID_MAX_ROBOTS} robots (got {n})")
     for robot in config.robots:
         if len(robot.hyperplanes) > MAX_HYPERPLANES:
             raise InputError(

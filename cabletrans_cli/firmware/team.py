@@ -14,11 +14,12 @@ from typing import Sequence
 from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.control.interface import OFF, Allocation, Command, ControlOutput, Measurement, TeamOutputs
 from cabletrans_cli.control.interface import ControllerKind as Kind
+from cabletrans_cli.control.rigid import held_attitude
 from cabletrans_cli.control.trajectory import Reference
 from cabletrans_cli.firmware.native import allocation_status, ffi, lib
 from cabletrans_cli.firmware.params import parameters
 from cabletrans_cli.model import MotorForces
-from cabletrans_cli.state import PayloadState, robot_values
+from cabletrans_cli.state import PayloadState, payload_values, robot_values
 
 _KINDS = {Kind.off: lib.CT_TEAM_OFF, Kind.single: lib.CT_TEAM_SINGLE, Kind.payload: lib.CT_TEAM_PAYLOAD}
 _STATE, _REFERENCE, _OUTPUT = lib.CT_TEAM_STATE, lib.CT_TEAM_REFERENCE, lib.CT_TEAM_OUTPUT
@@ -37,7 +38,9 @@ class FirmwareTeam:
         self.outputs = ffi.new("ct_output[]", n)
         self.kinds = ffi.new("int[]", n)
         self._robots = ffi.new("double[]", n * _STATE)
-        self._payload = ffi.new("double[]", 6) if config.payload is not None else ffi.NULL
+        self.body = config.payload.rigid if config.payload is not None else None  # a rigid payload's
+        self._payload_size = lib.CT_TEAM_RIGID_STATE if self.body is not None else lib.CT_TEAM_PAYLOAD_STATE
+        self._payload = ffi.new("double[]", self._payload_size) if config.payload is not None else ffi.NULL
         self._references = ffi.new("double[]", n * _REFERENCE)
         self._stride = _OUTPUT + 3 * n
         self.output_block = ffi.new("double[]", n * self._stride)  # ct_team_update's out
@@ -47,7 +50,7 @@ class FirmwareTeam:
         # team positions each robot knows, when its newest frame arrived
         self._alpha = config.controller.payload_velocity_filter
         self.tracks = ffi.new("ct_track[]", n)
-        self._payloads = ffi.new("double[]", 6 * n)
+        self._payloads = ffi.new("double[]", self._payload_size * n)
         self._team = ffi.new("double[]", 3 * n * n)
         self._arrived = [None] * n
         self._views = None
@@ -70,10 +73,10 @@ class FirmwareTeam:
         self._robots[0 : n * _STATE] = robot_values(robots)
         payload, stride, team = self._payload, 0, ffi.NULL
         if views is not None:
-            payload, stride, team = self._measured(views), 6, self._team
+            payload, stride, team = self._measured(views), self._payload_size, self._team
         elif state.payload is not None:
-            self._payload[0:6] = state.payload.position + state.payload.velocity
-        kinds, refs = self.commands(references)
+            self._payload[0 : self._payload_size] = payload_values(state.payload)
+        kinds, refs = self.commands(references, t)
         self._references[0 : n * _REFERENCE] = refs
         self.kinds[0:n] = kinds
         lib.ct_team_update(n, self.params, self.states, self.inputs, self.outputs, self.kinds, self._robots,
@@ -96,11 +99,14 @@ class FirmwareTeam:
             frame = view.frame
             if frame.arrived != self._arrived[i]:
                 last = self._arrived[i]
-                lib.ct_track_update(self.tracks + i, self._alpha, frame.payload, frame.arrived - last if last is not None else 0.0)
+                dt = frame.arrived - last if last is not None else 0.0
+                if self.body is not None:
+                    lib.ct_track_update_pose(self.tracks + i, self._alpha, frame.payload, frame.payload_attitude, dt)
+                else:
+                    lib.ct_track_update(self.tracks + i, self._alpha, frame.payload, dt)
                 self._arrived[i] = frame.arrived
-        self._payloads[0 : 6 * self.n] = [c for track in self.tracks[0 : self.n]
-                                          for c in (track.position.x, track.position.y, track.position.z,
-                                                    track.velocity.x, track.velocity.y, track.velocity.z)]
+        self._payloads[0 : self._payload_size * self.n] = [
+            c for track in self.tracks[0 : self.n] for c in payload_values(self._tracked(track))]
         self._team[0 : len(self._team)] = [c for view in views for p in view.team for c in p]
         return self._payloads
 
@@ -110,22 +116,27 @@ class FirmwareTeam:
         each robot's tracker has it, the team's positions)."""
         if self._views is None:
             return None
-        out = []
-        for view, track in zip(self._views, self.tracks[0 : self.n]):
-            payload = None
-            if view.frame.payload is not None:
-                p, w = track.position, track.velocity
-                payload = PayloadState((p.x, p.y, p.z), (w.x, w.y, w.z))
-            out.append(Measurement(view.robot, payload, view.team))
-        return out
+        return [Measurement(view.robot, self._tracked(track) if view.frame.payload is not None else None, view.team)
+                for view, track in zip(self._views, self.tracks[0 : self.n])]
 
-    def commands(self, references: Sequence[Reference | None]) -> tuple[list[int], list[float]]:
-        """What ct_team_update takes for these references: each robot's kind (off without a
-        reference) and the references' values (CT_TEAM_REFERENCE per robot). The same
-        references as the last call's (a hover's, tick after tick) give the same lists back."""
-        key = (tuple(references), tuple(self._running))
+    def _tracked(self, track) -> PayloadState:
+        """The payload as a robot's tracker has it."""
+        p, w = track.position, track.velocity
+        if self.body is None:
+            return PayloadState((p.x, p.y, p.z), (w.x, w.y, w.z))
+        q, r = track.attitude, track.body_rate
+        return PayloadState((p.x, p.y, p.z), (w.x, w.y, w.z), (q.x, q.y, q.z, q.w), (r.x, r.y, r.z))
+
+    def commands(self, references: Sequence[Reference | None], t: float = 0.0) -> tuple[list[int], list[float]]:
+        """What ct_team_update takes for these references at time t (s): each robot's kind (off
+        without a reference) and the references' values (CT_TEAM_REFERENCE per robot, a rigid
+        payload's held attitude at t included). The same references as the last call's (a
+        hover's, tick after tick) give the same lists back."""
+        turning = self.body is not None and any(self.body.held_rate)
+        key = (tuple(references), tuple(self._running), t if turning else None)
         if key == self._last_commands[0]:
             return self._last_commands[1]
+        attitude = (*held_attitude(self.body, t)[0], *self.body.held_rate) if self.body is not None else _LEVEL
         refs: list[float] = []
         kinds = []
         for ref, kind in zip(references, self._running):
@@ -133,7 +144,7 @@ class FirmwareTeam:
                 refs += _NO_REFERENCE
                 kinds.append(lib.CT_TEAM_OFF)
             else:
-                refs.extend((*ref.position, *ref.velocity, *ref.acceleration, ref.yaw))
+                refs.extend((*ref.position, *ref.velocity, *ref.acceleration, ref.yaw, *attitude))
                 kinds.append(_KINDS[kind])
         self._last_commands = key, (kinds, refs)
         return kinds, refs
@@ -190,6 +201,7 @@ class _Outputs(TeamOutputs):
 
 
 _NO_REFERENCE = [0.0] * _REFERENCE
+_LEVEL = (0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0)  # a point mass's unused attitude reference
 
 
 @functools.lru_cache(maxsize=None)

@@ -17,7 +17,7 @@ from cabletrans_cli.model import MotorForces
 from cabletrans_cli.physics.state import Forces, State
 from cabletrans_cli.physics.rigid import RigidTeam
 from cabletrans_cli.physics.taut import Team
-from cabletrans_cli.state import payload_from_values, robot_values, robots_from_values
+from cabletrans_cli.state import payload_from_values, payload_values, robot_values, robots_from_values
 
 
 class NativeTeam:
@@ -129,9 +129,7 @@ class NativeTeam:
         n = self.n
         values = robot_values(state.robots)
         if self.has_payload:
-            values += [*state.payload.position, *state.payload.velocity]
-            if self.rigid:
-                values += [*state.payload.attitude, *state.payload.body_rate]
+            values += payload_values(state.payload)
             values += [c for q, w in zip(state.cable_directions, state.cable_rates) for c in (*q, *w)]
         values += [c for f in (state.motors or [(0.0,) * 4] * n) for c in f]
         self.row[0 : len(values)] = values

@@ -3,4 +3,5 @@
    and the Python bindings, and cross-compile in firmware/Makefile's `arm` target. */
 #include "../src/controller.c"
 #include "../src/allocation.c"
+#include "../src/wrench.c"
 #include "../src/qp.c"

@@ -10,6 +10,11 @@ static ct_vec3 vec3_at(const double *x) {
   return v;
 }
 
+static ct_quat quat_at(const double *x) {
+  ct_quat q = {(float)x[0], (float)x[1], (float)x[2], (float)x[3]};
+  return q;
+}
+
 static double seconds(void) {
   struct timespec now;
   clock_gettime(CLOCK_MONOTONIC, &now);
@@ -34,14 +39,16 @@ void ct_team_update(int n, const ct_params *params, ct_state *states, ct_input *
     const double *r = robots + i * CT_TEAM_STATE;
     in->position = vec3_at(r);
     in->velocity = vec3_at(r + 3);
-    in->attitude.x = (float)r[6];
-    in->attitude.y = (float)r[7];
-    in->attitude.z = (float)r[8];
-    in->attitude.w = (float)r[9];
+    in->attitude = quat_at(r + 6);
     in->body_rate = vec3_at(r + 10);
     if (payload) {
-      in->payload_position = vec3_at(payload + i * payload_stride);
-      in->payload_velocity = vec3_at(payload + i * payload_stride + 3);
+      const double *b = payload + i * payload_stride;
+      in->payload_position = vec3_at(b);
+      in->payload_velocity = vec3_at(b + 3);
+      if (params[i].payload_type == CT_PAYLOAD_RIGID) {
+        in->payload_attitude = quat_at(b + 6);
+        in->payload_body_rate = vec3_at(b + 10);
+      }
     }
     for (int k = 0; k < n; k++)
       in->team_positions[k] = team ? vec3_at(team + 3 * (n * i + k)) : vec3_at(robots + k * CT_TEAM_STATE);
@@ -51,6 +58,8 @@ void ct_team_update(int n, const ct_params *params, ct_state *states, ct_input *
     in->ref_velocity = vec3_at(ref + 3);
     in->ref_acceleration = vec3_at(ref + 6);
     in->ref_yaw = (float)ref[9];
+    in->ref_attitude = quat_at(ref + 10);
+    in->ref_body_rate = vec3_at(ref + 14);
 
     double solve_us = 0.0;
     if (kinds[i] == CT_TEAM_PAYLOAD) {

@@ -23,9 +23,13 @@ extern "C" {
 #define CT_QP_MAX_ROWS (CT_MAX_ROBOTS * CT_MAX_HYPERPLANES + CT_MAX_ROBOTS * (CT_MAX_ROBOTS - 1) + 15 * CT_MAX_ROBOTS)
 /* an active set never needs more rows than the free dimensions: 3 per robot minus the 3 equalities */
 #define CT_QP_MAX_ACTIVE (3 * CT_MAX_ROBOTS - 3)
-/* the QP factors the active rows of teams up to this size densely (qp.c) */
+/* the QP factors the active rows of point-mass teams up to this size densely (qp.c) */
 #define CT_QP_DENSE_TEAM 3
-#define CT_QP_DENSE_ACTIVE (3 * CT_QP_DENSE_TEAM - 3)
+/* a rigid payload's team size limit: its QP is always factored densely */
+#define CT_RIGID_MAX_ROBOTS 6
+/* the dense factor's rows: a rigid team's free dimensions, 3 per robot minus the wrench's
+   rank (at least 3), cover a small point-mass team's */
+#define CT_QP_DENSE_ACTIVE (3 * CT_RIGID_MAX_ROBOTS - 3)
 
 typedef struct { float x, y, z; } ct_vec3;
 typedef struct { float x, y, z, w; } ct_quat;
@@ -36,6 +40,7 @@ typedef struct {
 } ct_hyperplane;
 
 enum ct_allocation { CT_ALLOC_MIN_NORM = 0, CT_ALLOC_QP = 1 };
+enum ct_payload_type { CT_PAYLOAD_POINT = 0, CT_PAYLOAD_RIGID = 1 };
 /* what the mixer gives up when a motor would exceed max_motor_force */
 enum ct_saturation {
   CT_SATURATION_CLIP = 0,     /* each motor clipped to [0, max] on its own */
@@ -71,6 +76,11 @@ typedef struct {
   float payload_velocity_alpha; /* ct_track_update's low-pass weight of the previous velocity */
   float payload_acceleration_alpha; /* estimated acceleration's low-pass weight of the previous estimate */
   int allocation;            /* enum ct_allocation */
+  /* a rigid payload (the seed's Sec. II-C.2): its cables meet it at the attachment points */
+  int payload_type;          /* enum ct_payload_type */
+  ct_vec3 payload_inertia;   /* kg m^2, principal moments (body frame) */
+  ct_vec3 payload_kr, payload_komega; /* its attitude gains: N m/rad, N m s/rad */
+  ct_vec3 attachments[CT_MAX_ROBOTS]; /* m, body frame, every robot's (team order) */
 
   /* QP allocation */
   int hyperplane_count[CT_MAX_ROBOTS];
@@ -98,12 +108,16 @@ typedef struct {
   ct_quat attitude;
   ct_vec3 body_rate;            /* rad/s, body frame */
   ct_vec3 payload_position, payload_velocity;
+  ct_quat payload_attitude;     /* a rigid payload's, body to world */
+  ct_vec3 payload_body_rate;    /* rad/s, its body frame */
   ct_vec3 team_positions[CT_MAX_ROBOTS]; /* every robot, team order (own included) */
   int command;                  /* enum ct_command */
   ct_vec3 ref_position, ref_velocity, ref_acceleration;
   float ref_yaw;                /* rad */
   float ref_roll, ref_pitch;    /* rad, CT_COMMAND_ATTITUDE (roll about x, then pitch about y) */
   float ref_thrust;             /* N, CT_COMMAND_ATTITUDE */
+  ct_quat ref_attitude;         /* a rigid payload's reference attitude (TRACK) */
+  ct_vec3 ref_body_rate;        /* rad/s, the reference's steady body rate, its body frame */
 } ct_input;
 
 /* crazyflie-firmware's stab_mode_t: how a setpoint axis is meant */
@@ -153,10 +167,14 @@ typedef struct {
   int count;
   int pending;                    /* row being added, -1 if none */
   float lambda_pending;
+  float factor_row[CT_QP_DENSE_ACTIVE]; /* the dense factor's row for the row being added */
+  int wanted[CT_QP_DENSE_ACTIVE];       /* a warm start's rows, while the factor is built */
 } ct_qp_solver;
 
 /* A QP of the allocation's form: minimise 1/2 sum |mu_i|^2 + smoothing sum |mu_i - prev_i|^2
-   subject to sum mu_i = force and normal_r . mu_{robot_r} <= bound_r for every row r. */
+   subject to sum mu_i = force, with moment: also sum arm_i x mu_i = moment_target (Eq. 3
+   about the attachment points' centroid), and normal_r . mu_{robot_r} <= bound_r for every
+   row r. */
 typedef struct {
   int team_size;
   int rows;
@@ -164,6 +182,10 @@ typedef struct {
   ct_vec3 normal[CT_QP_MAX_ROWS];
   float bound[CT_QP_MAX_ROWS];
   ct_vec3 force;
+  int moment;                     /* nonzero: a rigid payload's moment rows too */
+  ct_vec3 arm[CT_MAX_ROBOTS];     /* m, world frame: attachment point minus centroid */
+  float arm_inverse[9];           /* (sum |arm|^2 I - arm arm^T)^+, world frame, row major */
+  ct_vec3 moment_target;          /* N m, world frame, about the centroid, within reach */
   float smoothing;
   ct_vec3 previous[CT_MAX_ROBOTS];
   float tolerance;
@@ -196,6 +218,17 @@ typedef struct {
   ct_qp_solver solver;
 } ct_qp;
 
+/* A rigid payload's cable geometry (wrench.c), from the attachment points r_i (body frame):
+   their centroid c and the pseudo-inverse of J = sum |d_i|^2 I - d_i d_i^T, d_i = r_i - c,
+   kept with the points it was computed from. */
+typedef struct {
+  int team_size;                     /* 0: not computed */
+  ct_vec3 attachments[CT_MAX_ROBOTS];
+  ct_vec3 centroid;
+  float inverse[9];                  /* J^+, row major */
+  float range[9];                    /* J J^+: the moments about c the cables can exert */
+} ct_wrench;
+
 /* Controller memory between ticks (one per robot; no state is shared between robots). */
 typedef struct {
   ct_vec3 integral;
@@ -206,6 +239,7 @@ typedef struct {
   int have_last_mu;
   ct_qp_warm warm;
   ct_qp qp;
+  ct_wrench wrench;
 } ct_state;
 
 /* The payload as the robot tracks it from the positions it receives (packed external
@@ -214,6 +248,8 @@ typedef struct {
   ct_vec3 position;   /* m, the last position received */
   ct_vec3 velocity;   /* m/s */
   int count;          /* positions received (counts to 2) */
+  ct_quat attitude;   /* a rigid payload's, the last received (ct_track_update_pose) */
+  ct_vec3 body_rate;  /* rad/s, its body frame, from successive attitudes, filtered alike */
 } ct_track;
 
 /* The setpoint into in->command and in->ref_*, as the stock Lee controller reads one
@@ -234,11 +270,15 @@ void ct_track_reset(ct_track *track);
    (1 - alpha) * the difference quotient. The first position gives velocity 0, the second the
    difference quotient itself; dt <= 0 changes nothing. */
 void ct_track_update(ct_track *track, float alpha, ct_vec3 position, float dt);
+/* The same for a rigid payload's pose: the body rate from the turn between successive
+   attitudes (log(q_prev^-1 q) / dt), filtered as the velocity. */
+void ct_track_update_pose(ct_track *track, float alpha, ct_vec3 position, ct_quat attitude, float dt);
 /* Both controllers carry out in->command: TRACK as below, STOP as all-zero outputs with the
    state reset, ATTITUDE through the attitude loop and the mixer alone. */
 /* Single-robot geometric controller (Lee 2010): tracks ref_* with the robot itself. */
 void ct_single_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out);
-/* Payload cascade (seed Sec. II-C) with min-norm or QP allocation. */
+/* Payload cascade (seed Sec. II-C) with min-norm or QP allocation; for a rigid payload with
+   its attitude loop, Eq. (3) in the allocation and the cable loop on the attachment point. */
 void ct_payload_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out);
 /* The mixer: collective thrust (N) and body torque (N m) into the four motor forces (N), with
    the saturation p->saturation says. */

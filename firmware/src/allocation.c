@@ -4,6 +4,7 @@
 
 #include "allocation.h"
 #include "ct_math.h"
+#include "wrench.h"
 
 /* |mu . d| <= T * TENSION_BOUND for the 3 axes and 4 diagonals: a polytope inside |mu| <= T */
 #define INV_SQRT3 0.57735026919f
@@ -21,12 +22,21 @@ static void add_row(ct_qp *qp, int robot, ct_vec3 normal, float bound) {
   qp->rows++;
 }
 
-/* One separating hyperplane per robot of every pair, from the directions seen from the payload;
-   see pair_hyperplanes in allocation.py. */
+/* One separating hyperplane per robot of every pair, from the directions seen from each
+   cable's payload end (a rigid payload's attachment points, else its position); see
+   pair_hyperplanes in allocation.py. */
 static void add_pair_rows(const ct_params *p, const ct_input *in, ct_vec3 force, ct_qp *qp) {
   ct_vec3 dirs[CT_MAX_ROBOTS];
   const int n = p->team_size;
-  for (int i = 0; i < n; i++) dirs[i] = vnormalize(vsub(in->team_positions[i], in->payload_position));
+  if (p->payload_type == CT_PAYLOAD_RIGID) {
+    const ct_mat3 R = quat_to_mat(in->payload_attitude);
+    for (int i = 0; i < n; i++) {
+      const ct_vec3 end = vadd(in->payload_position, mat_vec(R.m, p->attachments[i]));
+      dirs[i] = vnormalize(vsub(in->team_positions[i], end));
+    }
+  } else {
+    for (int i = 0; i < n; i++) dirs[i] = vnormalize(vsub(in->team_positions[i], in->payload_position));
+  }
   float fn = vnorm(force);
   ct_vec3 f = fn > 1e-9f ? vscale(1.0f / fn, force) : v3(0.0f, 0.0f, 1.0f);
   ct_vec3 tilt = vscale(tanf(p->safety_angle), f);
@@ -52,6 +62,7 @@ void ct_qp_build(const ct_params *p, const ct_input *in, ct_vec3 force, const ct
   qp->team_size = n;
   qp->rows = 0;
   qp->force = force;
+  qp->moment = 0;
   qp->smoothing = previous ? p->smoothing : 0.0f;
   for (int i = 0; i < n; i++) qp->previous[i] = previous ? previous[i] : v3(0.0f, 0.0f, 0.0f);
   qp->tolerance = p->qp_tolerance;
@@ -78,16 +89,32 @@ static void min_norm(int n, ct_vec3 force, ct_vec3 *mu) {
   for (int i = 0; i < n; i++) mu[i] = share;
 }
 
-void ct_allocate(const ct_params *p, ct_state *s, const ct_input *in, ct_vec3 force, ct_output *out) {
+/* A rigid payload's Eq. (3) this tick into s->qp. */
+static CT_OUT_OF_LINE void rigid_equality(const ct_params *p, ct_state *s, const ct_input *in, ct_vec3 force,
+                                          const ct_vec3 *moment) {
+  const ct_mat3 R = quat_to_mat(in->payload_attitude);
+  ct_wrench_update(p, &s->wrench);
+  ct_wrench_pose(&s->wrench, p->team_size, &R, force, *moment, &s->qp);
+}
+
+void ct_allocate(const ct_params *p, ct_state *s, const ct_input *in, ct_vec3 force, const ct_vec3 *moment,
+                 ct_output *out) {
   const int n = p->team_size;
+  const int rigid = moment != 0;
   out->qp_status = CT_QP_SOLVED;
   out->qp_iterations = 0;
   out->qp_fallback = CT_FALLBACK_NONE;
   if (p->allocation != CT_ALLOC_QP) {
-    min_norm(n, force, out->mu);
+    if (rigid) {
+      rigid_equality(p, s, in, force, moment);
+      ct_wrench_min_norm(&s->qp, n, out->mu);
+    } else {
+      min_norm(n, force, out->mu);
+    }
     return;
   }
   ct_qp_build(p, in, force, s->have_last_mu ? s->last_mu : 0, &s->qp);
+  if (rigid) rigid_equality(p, s, in, force, moment);
   ct_vec3 mu[CT_MAX_ROBOTS];
   out->qp_status = ct_qp_solve(&s->qp, &s->warm, mu, &out->qp_iterations);
   if (out->qp_status == CT_QP_SOLVED) {
@@ -98,7 +125,8 @@ void ct_allocate(const ct_params *p, ct_state *s, const ct_input *in, ct_vec3 fo
     memcpy(out->mu, s->last_mu, sizeof(ct_vec3) * (size_t)n);
     out->qp_fallback = CT_FALLBACK_LAST_FEASIBLE;
   } else {
-    min_norm(n, force, out->mu);
+    if (rigid) ct_wrench_min_norm(&s->qp, n, out->mu);
+    else min_norm(n, force, out->mu);
     out->qp_fallback = CT_FALLBACK_MIN_NORM;
   }
 }

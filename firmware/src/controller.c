@@ -10,15 +10,40 @@ void ct_reset(ct_state *state) { memset(state, 0, sizeof(*state)); }
 
 void ct_track_reset(ct_track *track) { memset(track, 0, sizeof(*track)); }
 
+static ct_vec3 filtered(const ct_track *track, float alpha, ct_vec3 last, ct_vec3 quotient) {
+  return track->count > 1 ? vadd(vscale(alpha, last), vscale(1.0f - alpha, quotient)) : quotient;
+}
+
 void ct_track_update(ct_track *track, float alpha, ct_vec3 position, float dt) {
   if (track->count > 0) {
     if (!(dt > 0.0f)) return; /* no time between them: nothing to difference */
-    ct_vec3 quotient = vscale(1.0f / dt, vsub(position, track->position));
-    track->velocity = track->count > 1 ? vadd(vscale(alpha, track->velocity), vscale(1.0f - alpha, quotient))
-                                       : quotient;
+    track->velocity = filtered(track, alpha, track->velocity, vscale(1.0f / dt, vsub(position, track->position)));
   }
   track->position = position;
   if (track->count < 2) track->count++;
+}
+
+/* The rotation vector (rad, a's body frame) that turns a into b: log(a^-1 b). */
+static ct_vec3 turn(ct_quat a, ct_quat b) {
+  /* a^-1 b, a conjugated */
+  float x = a.w * b.x - a.x * b.w - a.y * b.z + a.z * b.y;
+  float y = a.w * b.y + a.x * b.z - a.y * b.w - a.z * b.x;
+  float z = a.w * b.z - a.x * b.y + a.y * b.x - a.z * b.w;
+  float w = a.w * b.w + a.x * b.x + a.y * b.y + a.z * b.z;
+  if (w < 0.0f) { x = -x; y = -y; z = -z; w = -w; } /* the shorter way round */
+  const float s = sqrtf(x * x + y * y + z * z);
+  if (s < 1e-12f) return v3(2.0f * x, 2.0f * y, 2.0f * z);
+  const float k = 2.0f * atan2f(s, w) / s;
+  return v3(k * x, k * y, k * z);
+}
+
+void ct_track_update_pose(ct_track *track, float alpha, ct_vec3 position, ct_quat attitude, float dt) {
+  if (track->count > 0) {
+    if (!(dt > 0.0f)) return;
+    track->body_rate = filtered(track, alpha, track->body_rate, vscale(1.0f / dt, turn(track->attitude, attitude)));
+  }
+  track->attitude = attitude;
+  ct_track_update(track, alpha, position, dt);
 }
 
 /* Body z along the desired force, body x as close to the heading as it can be. */
@@ -196,11 +221,13 @@ static ct_vec3 acceleration_minus_gravity(const ct_params *p, ct_state *s, const
   return vadd(s->payload_acceleration, up);
 }
 
-/* u = u_par + u_perp from the measured cable state and the desired cable force */
-static ct_vec3 cable_force(const ct_params *p, ct_vec3 mu, const ct_input *in, ct_vec3 acc) {
+/* u = u_par + u_perp from the measured cable state (its payload end at `end`, moving at
+   `end_velocity`) and the desired cable force */
+static ct_vec3 cable_force(const ct_params *p, ct_vec3 mu, const ct_input *in, ct_vec3 end, ct_vec3 end_velocity,
+                           ct_vec3 acc) {
   const float m = p->mass, l = p->cable_length;
-  ct_vec3 q = vnormalize(vsub(in->payload_position, in->position));
-  ct_vec3 dq = vscale(1.0f / l, vsub(in->payload_velocity, in->velocity));
+  ct_vec3 q = vnormalize(vsub(end, in->position));
+  ct_vec3 dq = vscale(1.0f / l, vsub(end_velocity, in->velocity));
   dq = vsub(dq, vscale(vdot(dq, q), q)); /* only the part that turns the cable */
   ct_vec3 w = vcross(q, dq);
   float q_acc = vdot(q, acc);
@@ -215,15 +242,48 @@ static ct_vec3 cable_force(const ct_params *p, ct_vec3 mu, const ct_input *in, c
   return vadd(u_par, u_perp);
 }
 
+/* A rigid payload's M_d (N m, body frame) towards ref_attitude turning at ref_body_rate (Lee's
+   geometric attitude loop): -kR e_R - kW e_W + W x J W - J (W x R^T R_r W_r);
+   control/rigid.py attitude_moment. */
+static CT_OUT_OF_LINE ct_vec3 payload_moment(const ct_params *p, const ct_input *in) {
+  const ct_mat3 R = quat_to_mat(in->payload_attitude), Rr = quat_to_mat(in->ref_attitude);
+  const ct_mat3 E = mat_t_mat(&Rr, &R); /* R_r^T R */
+  const ct_vec3 e_r = v3(0.5f * (E.m[7] - E.m[5]), 0.5f * (E.m[2] - E.m[6]), 0.5f * (E.m[3] - E.m[1]));
+  const ct_vec3 w = in->payload_body_rate;
+  const ct_vec3 carried = mat_t_vec(E.m, in->ref_body_rate); /* the reference's rate in this body frame */
+  const ct_vec3 e_w = vsub(w, carried);
+  const ct_vec3 gyroscopic = vcross(w, vmul(p->payload_inertia, w));
+  const ct_vec3 feedback_moment = vadd(vmul(p->payload_kr, e_r), vmul(p->payload_komega, e_w));
+  return vsub(vsub(gyroscopic, feedback_moment), vmul(p->payload_inertia, vcross(w, carried)));
+}
+
+/* cable_force for a rigid payload's cable, whose end is the attachment point: p0 + R r,
+   moving at v0 + W x R r, with W x (W x R r) added to a0 - g. */
+static CT_OUT_OF_LINE ct_vec3 attached_cable_force(const ct_params *p, ct_vec3 mu, const ct_input *in, ct_vec3 acc) {
+  const ct_mat3 R = quat_to_mat(in->payload_attitude);
+  const ct_vec3 arm = mat_vec(R.m, p->attachments[p->index]);
+  const ct_vec3 spin = mat_vec(R.m, in->payload_body_rate); /* world frame */
+  return cable_force(p, mu, in, vadd(in->payload_position, arm), vadd(in->payload_velocity, vcross(spin, arm)),
+                     vadd(acc, vcross(spin, vcross(spin, arm))));
+}
+
 void ct_payload_update(const ct_params *p, ct_state *s, const ct_input *in, ct_output *out) {
   memset(out, 0, sizeof(*out));
   if (command_done(p, s, in, out)) return;
   ct_vec3 payload_acc = feedback(s, p->dt, p->payload_kp, p->payload_kd, p->payload_ki, p->gravity,
                                  in->payload_position, in->payload_velocity, in);
   ct_vec3 force = vscale(p->payload_mass, payload_acc);
-  ct_allocate(p, s, in, force, out);
+  const int rigid = p->payload_type == CT_PAYLOAD_RIGID;
+  if (rigid) {
+    const ct_vec3 moment = payload_moment(p, in);
+    ct_allocate(p, s, in, force, &moment, out);
+  } else {
+    ct_allocate(p, s, in, force, 0, out);
+  }
   ct_vec3 mu = out->mu[p->index];
-  ct_vec3 u = cable_force(p, mu, in, acceleration_minus_gravity(p, s, in));
+  ct_vec3 acc = acceleration_minus_gravity(p, s, in);
+  ct_vec3 u = rigid ? attached_cable_force(p, mu, in, acc)
+                    : cable_force(p, mu, in, in->payload_position, in->payload_velocity, acc);
   out->mu_desired = mu;
   finish(p, in, u, in->ref_yaw, out);
 }

@@ -8,6 +8,14 @@
 
 typedef struct { float m[9]; } ct_mat3; /* row major */
 
+/* a function kept out of line, so that its frame is on the stack only while it runs: what
+   only a rigid payload needs stays off the point mass's deepest chain */
+#if defined(__GNUC__)
+#define CT_OUT_OF_LINE __attribute__((noinline))
+#else
+#define CT_OUT_OF_LINE
+#endif
+
 static inline ct_vec3 v3(float x, float y, float z) { ct_vec3 r = {x, y, z}; return r; }
 static inline ct_vec3 vadd(ct_vec3 a, ct_vec3 b) { return v3(a.x + b.x, a.y + b.y, a.z + b.z); }
 static inline ct_vec3 vsub(ct_vec3 a, ct_vec3 b) { return v3(a.x - b.x, a.y - b.y, a.z - b.z); }
@@ -33,6 +41,17 @@ static inline ct_mat3 quat_to_mat(ct_quat q) {
 static inline ct_mat3 mat_from_columns(ct_vec3 c0, ct_vec3 c1, ct_vec3 c2) {
   ct_mat3 r = {{c0.x, c1.x, c2.x, c0.y, c1.y, c2.y, c0.z, c1.z, c2.z}};
   return r;
+}
+
+/* m x and m^T x for a row-major 3 x 3 m */
+static inline ct_vec3 mat_vec(const float *m, ct_vec3 x) {
+  return v3(m[0] * x.x + m[1] * x.y + m[2] * x.z, m[3] * x.x + m[4] * x.y + m[5] * x.z,
+            m[6] * x.x + m[7] * x.y + m[8] * x.z);
+}
+
+static inline ct_vec3 mat_t_vec(const float *m, ct_vec3 x) {
+  return v3(m[0] * x.x + m[3] * x.y + m[6] * x.z, m[1] * x.x + m[4] * x.y + m[7] * x.z,
+            m[2] * x.x + m[5] * x.y + m[8] * x.z);
 }
 
 /* a^T b */

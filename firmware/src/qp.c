@@ -10,6 +10,12 @@
  * Gram entries K_rs = g_r . g_s (delta_{robot r, robot s} - 1/n), so the whole method runs on
  * 3-vectors and a factor of the active rows' K, with no 3n x 3n matrix anywhere.
  *
+ * A rigid payload's moment rows (Eq. 3 about the attachment points' centroid, wrench.c:
+ * sum d_i x mu_i = M with sum d_i = 0) add to P the projection along the moments: with
+ * h_r = d_{robot r} x g_r and J^+ the pseudo-inverse of sum |d_i|^2 I - d_i d_i^T,
+ * K_rs gains -h_r . J^+ h_s, the pulls' x_i gains (J^+ sum lambda_r h_r) x d_i, and y its
+ * share of the moment residual. Such a QP is always factored densely.
+ *
  * Iterate: x = y - sum_{r active} lambda_r P a_r with every lambda_r >= 0 (dual feasible).
  * Add the most violated row; step along the part of its normal orthogonal to the active rows,
  * dropping a row whose multiplier would turn negative (partial step) until the new row holds.
@@ -18,7 +24,8 @@
  * dropped, is a dual-feasible start, so a slowly changing problem needs few steps.
  *
  * The factor is never recomputed within a solve, and is one of two kinds:
- * - teams of up to CT_QP_DENSE_TEAM robots (at most 6 active rows): the Cholesky factor of K.
+ * - point-mass teams of up to CT_QP_DENSE_TEAM robots (at most 6 active rows) and every rigid
+ *   payload's team (at most CT_QP_DENSE_ACTIVE): the Cholesky factor of K.
  *   A row that joins appends the factor row its step has computed, a row that leaves goes by
  *   Givens rotations, and the factor is kept between solves with the rows it factors, so a warm
  *   start on unchanged rows (given hyperplanes) only solves with it;
@@ -40,6 +47,7 @@
 
 #include "cabletrans.h"
 #include "ct_math.h"
+#include "wrench.h"
 
 #define DENSE CT_QP_DENSE_ACTIVE /* the dense factor's row stride; the blocks' is 3 */
 #define L_AT(L, i, j) ((L)[(i) * DENSE + (j)])
@@ -54,8 +62,19 @@ static float gram(const ct_qp *qp, float share, int r, int s) {
   return qp->robot[r] == qp->robot[s] ? g * (1.0f - share) : -g * share;
 }
 
+/* h_r: row r's moment about the centroid per unit multiplier (moment rows only) */
+static ct_vec3 twist(const ct_qp *qp, int r) { return vcross(qp->arm[qp->robot[r]], qp->normal[r]); }
+
+/* primal()'s moment part: x_i += (J^+ sum lambda_r h_r) x d_i */
+static CT_OUT_OF_LINE void moment_pulls(const ct_qp *qp, const solver *sv, ct_vec3 *x) {
+  ct_vec3 turn = v3(0.0f, 0.0f, 0.0f);
+  for (int k = 0; k < sv->count; k++) turn = vadd(turn, vscale(sv->lambda[k], twist(qp, sv->active[k])));
+  if (sv->pending >= 0) turn = vadd(turn, vscale(sv->lambda_pending, twist(qp, sv->pending)));
+  ct_wrench_turn(qp, sv->n, mat_vec(qp->arm_inverse, turn), x);
+}
+
 /* x = y - sum lambda_r P a_r: per robot, its own rows' pull minus the team's mean pull
-   (x holds the own pulls first) */
+   (x holds the own pulls first), and with moment rows their part (moment_pulls) */
 static void primal(const ct_qp *qp, const solver *sv, ct_vec3 *x) {
   ct_vec3 total = v3(0.0f, 0.0f, 0.0f);
   for (int i = 0; i < sv->n; i++) x[i] = v3(0.0f, 0.0f, 0.0f);
@@ -74,6 +93,7 @@ static void primal(const ct_qp *qp, const solver *sv, ct_vec3 *x) {
   }
   ct_vec3 mean = vscale(sv->share, total);
   for (int i = 0; i < sv->n; i++) x[i] = vadd(vsub(sv->y[i], x[i]), mean);
+  if (qp->moment) moment_pulls(qp, sv, x);
 }
 
 /* b = L^-1 b and b = L^-T b for the first k rows of a lower-triangular factor, row-major with
@@ -132,15 +152,24 @@ static void dense_drop(ct_qp *qp, int count, int k) {
   }
 }
 
+/* column()'s moment part: K_rp less h_r . J^+ h_p */
+static CT_OUT_OF_LINE float moment_column(const ct_qp *qp, const solver *sv, int p, float *kp, float kpp) {
+  const ct_vec3 hp = twist(qp, p), jhp = mat_vec(qp->arm_inverse, hp);
+  for (int k = 0; k < sv->count; k++) kp[k] -= vdot(twist(qp, sv->active[k]), jhp);
+  return kpp - vdot(hp, jhp);
+}
+
 /* Row p's Gram column against the active rows and its own entry. */
 static float column(const ct_qp *qp, const solver *sv, int p, float *kp) {
   for (int k = 0; k < sv->count; k++) kp[k] = gram(qp, sv->share, sv->active[k], p);
-  return gram(qp, sv->share, p, p);
+  const float kpp = gram(qp, sv->share, p, p);
+  return qp->moment ? moment_column(qp, sv, p, kp, kpp) : kpp;
 }
 
 /* Does the cached factor factor the active rows? Its value depends on their robots and normals. */
 static int cached(const ct_qp *qp, const solver *sv) {
-  if (qp->cache_count != sv->count || qp->cache_team != qp->team_size) return 0;
+  /* moment rows turn with the payload: their factor is never kept */
+  if (qp->moment || qp->cache_count != sv->count || qp->cache_team != qp->team_size) return 0;
   for (int k = 0; k < sv->count; k++) {
     const int r = sv->active[k];
     const ct_vec3 a = qp->cache_normal[k], b = qp->normal[r];
@@ -415,11 +444,11 @@ static int warm_start(ct_qp *qp, solver *sv, const ct_qp_warm *warm, int *work) 
   const int wanted = sv->count;
   int unchanged = cached(qp, sv);
   if (!unchanged) {
-    int rows[CT_QP_DENSE_ACTIVE];
+    int *rows = sv->wanted;
     for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) rows[k] = sv->active[k];
     sv->count = 0;
     for (int k = 0; k < wanted && k < CT_QP_DENSE_ACTIVE; k++) {
-      float l[CT_QP_DENSE_ACTIVE];
+      float *l = sv->factor_row;
       const float kpp = column(qp, sv, rows[k], l);
       forward(qp->chol, DENSE, sv->count, l);
       join(qp, sv, rows[k], 0.0f, l, kpp);
@@ -429,6 +458,26 @@ static int warm_start(ct_qp *qp, solver *sv, const ct_qp_warm *warm, int *work) 
   dense_multipliers(qp, sv, &unchanged);
   *work += 10 * sv->n + 4 * sv->count;
   return unchanged;
+}
+
+/* y's share of the moment residual: y_i += (J^+ (M - sum d_j x y_j)) x d_i */
+static CT_OUT_OF_LINE void moment_share(const ct_qp *qp, solver *sv) {
+  ct_vec3 residual = qp->moment_target;
+  for (int i = 0; i < sv->n; i++) residual = vsub(residual, vcross(qp->arm[i], sv->y[i]));
+  ct_wrench_turn(qp, sv->n, mat_vec(qp->arm_inverse, residual), sv->y);
+}
+
+/* Does sum d_i x x_i = M hold, to the sum's rounding (limit) times the arms? */
+static CT_OUT_OF_LINE int moment_holds(const ct_qp *qp, const ct_vec3 *x, float limit) {
+  ct_vec3 exerted = v3(0.0f, 0.0f, 0.0f);
+  float reach = 0.0f;
+  for (int i = 0; i < qp->team_size; i++) {
+    exerted = vadd(exerted, vcross(qp->arm[i], x[i]));
+    reach = fmaxf(reach, vnorm(qp->arm[i]));
+  }
+  const ct_vec3 off = vsub(exerted, qp->moment_target), m = qp->moment_target;
+  const float bound = reach * limit + 32.0f * FLT_EPSILON * (fabsf(m.x) + fabsf(m.y) + fabsf(m.z));
+  return fabsf(off.x) <= bound && fabsf(off.y) <= bound && fabsf(off.z) <= bound;
 }
 
 /* One solve from the active rows in start; warm (may be NULL) receives the next start. *work
@@ -441,7 +490,8 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
   *iterations = 0;
   if (n < 1 || n > CT_MAX_ROBOTS || qp->rows < 0 || qp->rows > CT_QP_MAX_ROWS) return CT_QP_BAD_INPUT;
   sv->n = n;
-  sv->dense = n <= CT_QP_DENSE_TEAM;
+  sv->dense = n <= CT_QP_DENSE_TEAM || qp->moment;
+  if (qp->moment && n > CT_RIGID_MAX_ROBOTS) return CT_QP_BAD_INPUT;
   sv->share = 1.0f / (float)n;
   sv->pending = -1;
   sv->lambda_pending = 0.0f;
@@ -459,6 +509,7 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     const ct_vec3 even = vscale(sv->share, qp->force);
     for (int i = 0; i < n; i++) sv->y[i] = even;
   }
+  if (qp->moment) moment_share(qp, sv);
 
   int unchanged = warm_start(qp, sv, start, work);
 
@@ -497,7 +548,7 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     (*iterations)++;
     const int p = sv->pending;
     float violation = vdot(qp->normal[p], x[qp->robot[p]]) - qp->bound[p];
-    float r[CT_QP_MAX_ACTIVE], l[CT_QP_DENSE_ACTIVE], kpp;
+    float r[CT_QP_MAX_ACTIVE], *l = sv->factor_row, kpp;
     const float zz = relate(qp, sv, p, r, l, &kpp);
     unchanged = 0;
     if (violation <= qp->tolerance) { /* dual steps alone satisfied it: it joins as it is */
@@ -545,6 +596,7 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     float limit = qp->tolerance + 32.0f * FLT_EPSILON * size;
     if (!(fabsf(miss.x) <= limit && fabsf(miss.y) <= limit && fabsf(miss.z) <= limit))
       status = CT_QP_INFEASIBLE;
+    if (qp->moment && !moment_holds(qp, x, limit)) status = CT_QP_INFEASIBLE;
     const float held = qp->tolerance + 8.0f * FLT_EPSILON * size; /* a row sums 3 terms, not n */
     for (int k = 0; k < sv->count && status == CT_QP_SOLVED; k++) {
       const int r = sv->active[k];
@@ -558,7 +610,8 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     /* the next solve starts from this active set and its factor: the solution's or, out of
        steps or work, one it goes on from */
     if (sv->dense) { /* the blocks are rebuilt at every warm start: O(n) */
-      if (unchanged) qp->cache_count = sv->count;
+      if (qp->moment) qp->cache_count = -1;
+      else if (unchanged) qp->cache_count = sv->count;
       else remember(qp, sv);
     }
     const int kept = unchanged && start == warm && warm->count == sv->count; /* it holds them already */
