@@ -53,9 +53,6 @@ def load_config(
 
 def check(config: TeamConfig, source: str, target: Target = Target.sim) -> None:
     """The checks of load_config on a config made otherwise (tests, sweeps)."""
-    rigid_problem = _rigid_payload_problem(config, target)
-    if rigid_problem is not None:
-        raise InputError(f"{source}: {rigid_problem}")
     runs_firmware = config.controller.implementation is Implementation.firmware or (
         target is Target.validate and config.flight is not None
     )
@@ -69,18 +66,3 @@ def check(config: TeamConfig, source: str, target: Target = Target.sim) -> None:
     problem = hover_problem(config)
     if problem is not None:
         raise InputError(f"{source}: {problem}")
-
-
-def _rigid_payload_problem(config: TeamConfig, target: Target) -> str | None:
-    """What cannot run a rigid payload yet: it flies with the Python controllers, on either
-    physics, from the air."""
-    if not config.has_rigid_payload:
-        return None
-    if target in (Target.sitl, Target.fly):
-        return f"payload.type: rigid: `cabletrans {target.value}` does not carry a rigid payload yet (sim does)"
-    if config.controller.implementation is Implementation.firmware:
-        return "controller.implementation: a rigid payload runs with the Python controllers only (the firmware's is to come)"
-    if config.starts_on_ground:
-        return ("payload.position: a rigid payload starts in the air (on the hybrid physics its contact with the "
-                "ground is a sphere's, and a flight from the ground is to come)")
-    return None

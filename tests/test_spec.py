@@ -658,26 +658,3 @@ def test_rigid_payload_fields_are_refused_on_a_point_mass():
     data = seed_dict()
     data["controller"] = {"gains": {"payload_attitude": {"kr": [1e-3] * 3, "komega": [1e-4] * 3}}}
     assert error_of(data) == "x.yaml: controller.gains.payload_attitude: only with a rigid payload (payload.type: rigid)"
-
-
-@pytest.mark.parametrize(
-    "change, target, expected",
-    [
-        ({"controller": {"implementation": "firmware"}}, "sim", "controller.implementation: a rigid payload runs with the Python controllers only"),
-        ({"physics": "hybrid", "ground": {"height": -0.02}, "flight": {"mocap": {"type": "mock"}}}, "sim",
-         "payload.position: a rigid payload starts in the air"),
-        ({}, "sitl", "payload.type: rigid: `cabletrans sitl` does not carry a rigid payload yet"),
-        ({}, "fly", "payload.type: rigid: `cabletrans fly` does not carry a rigid payload yet"),
-    ],
-)
-def test_what_cannot_carry_a_rigid_payload_yet_says_so(change, target, expected, tmp_path):
-    from cabletrans_cli.inputs import Target, load_config
-
-    data = rigid_dict()
-    for key, value in change.items():
-        data[key] = {**data.get(key, {}), **value} if isinstance(value, dict) else value
-    path = tmp_path / "rigid.yaml"
-    path.write_text(yaml.safe_dump(data))
-    with pytest.raises(InputError) as info:
-        load_config(path, Target(target))
-    assert str(info.value).startswith(f"{path}: {expected}")

@@ -11,6 +11,8 @@ Each robot gets, per forwarded frame, one or more CRTP packets on the localizati
 packed-position channel: items of (id, x, y, z in mm as int16), four per packet, for every
 robot of the team (its own id included) and the payload. The firmware routes the item with
 its own id to its estimator and the others to peer localization (crtp_localization_service).
+A rigid payload's pose (its position and attitude) also goes to every robot on the app
+channel (firmware.app_channel).
 """
 
 from __future__ import annotations
@@ -25,7 +27,9 @@ from typing import Callable, NamedTuple
 import orjson
 
 from cabletrans_cli.config import TeamConfig
+from cabletrans_cli.control.track import turn
 from cabletrans_cli.errors import InputError
+from cabletrans_cli.firmware import app_channel
 
 LOCALIZATION_PORT = 6
 POSITION_PACKED_CHANNEL = 2
@@ -38,6 +42,7 @@ class Frame(NamedTuple):
     stamp: float  # time.monotonic() when it arrived
     seq: int  # frame counter of this source
     bodies: dict  # rigid-body name -> (x, y, z), m; only finite positions
+    attitudes: dict = {}  # rigid-body name -> (x, y, z, w), body to world, where the source has one
 
 
 def pack_positions(items) -> list[bytes]:
@@ -82,9 +87,9 @@ class _Source:
         except Exception as exc:  # noqa: BLE001 - reported through .error, seen as a mocap gap
             self.error = f"{type(exc).__name__}: {exc}"
 
-    def _emit(self, bodies: dict) -> None:
+    def _emit(self, bodies: dict, attitudes: dict | None = None) -> None:
         self.frames += 1
-        self._on_frame(Frame(time.monotonic(), self.frames, bodies))
+        self._on_frame(Frame(time.monotonic(), self.frames, bodies, attitudes or {}))
 
     def close(self) -> None:
         self._stop.set()
@@ -127,12 +132,13 @@ class SitlMocap(_Source):
                 continue
             if not isinstance(message, dict) or message.get("type") != "frame":
                 continue
-            bodies = {}
+            bodies, attitudes = {}, {}
             for name, body in (message.get("robots") or {}).items():
                 _put(bodies, self.robot_bodies.get(name, name), body.get("position"))
             if message.get("payload"):
                 _put(bodies, self.payload_body, message["payload"].get("position"))
-            self._emit(bodies)
+                _put_attitude(attitudes, self.payload_body, message["payload"].get("orientation"))
+            self._emit(bodies, attitudes)
 
     def close(self) -> None:
         try:
@@ -168,10 +174,13 @@ class MotioncaptureMocap(_Source):
         self.connected.set()
         while not self._stop.is_set():
             mocap.waitForNextFrame()
-            bodies = {}
+            bodies, attitudes = {}, {}
             for name, body in mocap.rigidBodies.items():
                 _put(bodies, name, body.position)
-            self._emit(bodies)
+                q = getattr(body, "rotation", None)
+                if q is not None:
+                    _put_attitude(attitudes, name, [getattr(q, axis, math.nan) for axis in "xyzw"])
+            self._emit(bodies, attitudes)
 
 
 def _put(bodies: dict, name: str, position) -> None:
@@ -183,6 +192,16 @@ def _put(bodies: dict, name: str, position) -> None:
         return
     if all(math.isfinite(c) for c in p):  # occluded bodies come as NaN on some systems
         bodies[name] = p
+
+
+def _put_attitude(attitudes: dict, name: str, quaternion) -> None:
+    try:
+        q = tuple(float(quaternion[k]) for k in range(4))
+    except (TypeError, ValueError, IndexError):
+        return
+    norm = math.sqrt(sum(c * c for c in q)) if all(math.isfinite(c) for c in q) else 0.0
+    if norm > 0.5:  # a unit quaternion, give or take the source's rounding
+        attitudes[name] = tuple(c / norm for c in q)
 
 
 def make_source(config: TeamConfig) -> _Source:
@@ -214,6 +233,7 @@ class Forwarder:
                  recorder, alive, faults, motors_started):
         self.robots = robots
         self.items = [(r.ident, r.body) for r in robots] + [(payload_id, payload_body)]
+        self.payload_body = payload_body
         self.period = 1.0 / rate
         self.tracker = tracker
         self.recorder = recorder
@@ -243,6 +263,9 @@ class Forwarder:
         from cflib.crtp.crtpstack import CRTPPacket
 
         packets = pack_positions((ident, frame.bodies[body]) for ident, body in self.items)
+        pose = None
+        if self.tracker.rigid:
+            pose = app_channel.payload_pose(frame.bodies[self.payload_body], frame.attitudes[self.payload_body])
         for r in self.alive():
             for data in packets:
                 pk = CRTPPacket()
@@ -250,14 +273,22 @@ class Forwarder:
                 pk.data = data
                 r.cf.send_packet(pk)
                 r.sent["position_packets"] += 1
+            if pose is not None:
+                pk = CRTPPacket()
+                pk.set_header(app_channel.PLATFORM_PORT, app_channel.APP_CHANNEL)
+                pk.data = pose
+                r.cf.send_packet(pk)
+                r.sent["pose_packets"] += 1
 
 
 class Tracker:
     """The latest complete frame (every body the flight needs) and the payload's velocity."""
 
-    def __init__(self, robot_bodies: list[str], payload_body: str):
+    def __init__(self, robot_bodies: list[str], payload_body: str, rigid: bool = False):
+        """rigid: the payload is a rigid body, and a frame is complete only with its attitude."""
         self.robot_bodies = robot_bodies
         self.payload_body = payload_body
+        self.rigid = rigid
         self.needed = set(robot_bodies) | {payload_body}
         self._lock = threading.Lock()
         self.latest: Frame | None = None  # latest complete frame
@@ -272,13 +303,15 @@ class Tracker:
         with self._lock:
             self.last_any = frame.stamp
             missing = self.needed - frame.bodies.keys()
+            if self.rigid and self.payload_body not in frame.attitudes:
+                missing = missing | {f"{self.payload_body} (its attitude)"}
             self.missing = missing
             if missing:
                 self.incomplete += 1
                 return False
             self.complete += 1
             self.latest = frame
-            self._history.append((frame.stamp, frame.bodies[self.payload_body]))
+            self._history.append((frame.stamp, frame.bodies[self.payload_body], frame.attitudes.get(self.payload_body)))
             del self._history[:-3]
             return True
 
@@ -299,13 +332,29 @@ class Tracker:
         f = self.snapshot()
         return None if f is None else f.bodies[self.payload_body]
 
+    def payload_attitude(self):
+        """A rigid payload's attitude in the latest complete frame (None before the first)."""
+        f = self.snapshot()
+        return None if f is None else f.attitudes.get(self.payload_body)
+
     def payload_velocity(self) -> tuple[float, float, float]:
         """By differencing over the last two frame intervals (NaN until there are three)."""
         with self._lock:
             if len(self._history) < 3:
                 return (math.nan, math.nan, math.nan)
-            (t0, p0), (t1, p1) = self._history[0], self._history[-1]
+            (t0, p0, _), (t1, p1, _) = self._history[0], self._history[-1]
         dt = t1 - t0
         if dt <= 0.0:
             return (math.nan, math.nan, math.nan)
         return tuple((b - a) / dt for a, b in zip(p0, p1))
+
+    def payload_body_rate(self) -> tuple[float, float, float]:
+        """A rigid payload's body rate (rad/s, body frame), from the turn between its attitudes
+        over the last two frame intervals (NaN until there are three)."""
+        with self._lock:
+            if len(self._history) < 3 or self._history[0][2] is None or self._history[-1][2] is None:
+                return (math.nan, math.nan, math.nan)
+            (t0, _, q0), (t1, _, q1) = self._history[0], self._history[-1]
+        if t1 <= t0:
+            return (math.nan, math.nan, math.nan)
+        return tuple(c / (t1 - t0) for c in turn(q0, q1))

@@ -25,7 +25,9 @@ def link_packets(config: TeamConfig) -> tuple[float, float]:
     """(out, in) packets a second of one robot's link."""
     flight = config.flight
     position_packets = math.ceil((len(config.robots) + 1) / ITEMS_PER_PACKET)  # the team and the payload
-    out = flight.setpoint_rate + flight.mocap.rate * position_packets
+    if config.has_rigid_payload:  # its pose per frame, its reference attitude with each setpoint
+        position_packets += 1
+    out = (2 if config.has_rigid_payload else 1) * flight.setpoint_rate + flight.mocap.rate * position_packets
     into = sum(1000.0 / ms for ms in block_periods(flight.log_rate).values())
     return out, into
 

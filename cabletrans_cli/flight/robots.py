@@ -43,7 +43,8 @@ class FlightRobot:
     lost: Optional[str] = None  # why its link is considered gone
     connected: bool = False
     outcome: str = "not flown"
-    sent: dict = field(default_factory=lambda: {"setpoints": 0, "position_packets": 0})
+    sent: dict = field(default_factory=lambda: {"setpoints": 0, "position_packets": 0, "pose_packets": 0,
+                                                 "reference_packets": 0})
 
     @property
     def cf(self):

@@ -55,7 +55,7 @@ class Flight:
         self.faults: queue.SimpleQueue = queue.SimpleQueue()  # reasons found by other threads
         self.recorder = Recorder(say)
         self.procedure: Procedure | None = None  # made once preflight knows each robot's controllers
-        self.tracker = Tracker([r.body for r in self.robots], config.payload.mocap_body)
+        self.tracker = Tracker([r.body for r in self.robots], config.payload.mocap_body, config.has_rigid_payload)
         self.links = Links(self.robots, self.settings.timeouts, cache_dir, self.recorder, self.lock)
         self.telemetry: Telemetry | None = None
         self.switches = Switches(self.robots, self.lock, lambda: self.telemetry)
@@ -141,7 +141,8 @@ class Flight:
         self.source = make_source(self.config)
         self.source.start(self.forwarder.on_frame)
         self.supervisor = Supervisor(self.robots, self.lock, self.settings, self.links, self.tracker, self.telemetry,
-                                     self.recorder, self.faults, self._payload_reference, started)
+                                     self.recorder, self.faults, self._payload_reference, started,
+                                     self.config.payload.rigid)
         self.supervisor.start()
         self.forwarder.enabled = True
         preflight.mocap(self.source)

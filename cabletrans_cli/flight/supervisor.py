@@ -10,7 +10,9 @@ import threading
 import time
 from typing import Callable
 
-from cabletrans_cli.config import FlightSettings
+from cabletrans_cli.config import FlightSettings, RigidBody
+from cabletrans_cli.control.rigid import held_attitude
+from cabletrans_cli.firmware import app_channel
 from cabletrans_cli.flight.links import Links
 from cabletrans_cli.flight.mocap import Tracker
 from cabletrans_cli.flight.record import Recorder
@@ -23,7 +25,10 @@ TICK = 0.004  # s between the supervisor's looks at the clock
 class Supervisor:
     def __init__(self, robots: list[FlightRobot], lock: threading.RLock, settings: FlightSettings, links: Links,
                  tracker: Tracker, telemetry: Telemetry, recorder: Recorder, faults: queue.SimpleQueue,
-                 payload_reference: Callable[[], object], motors_started: Callable[[], bool]):
+                 payload_reference: Callable[[], object], motors_started: Callable[[], bool],
+                 body: RigidBody | None = None):
+        """body: a rigid payload's, whose reference attitude goes with every setpoint (on the app
+        channel: firmware.app_channel)."""
         self.robots = robots
         self.lock = lock
         self.settings = settings
@@ -34,6 +39,7 @@ class Supervisor:
         self.faults = faults
         self.payload_reference = payload_reference  # the procedure's, while the payload controller flies
         self.motors_started = motors_started
+        self.body = body
         self._stop = threading.Event()
         self._thread: threading.Thread | None = None
 
@@ -76,11 +82,15 @@ class Supervisor:
         with self.lock:
             streamed = [(r, r.target) for r in self.robots if r.mode == "stream" and r.target is not None]
         t = now - self.recorder.t0
+        attitude = app_channel.attitude_reference(*held_attitude(self.body, t)) if self.body is not None else None
         for r, target in streamed:
             ref = target(t)
             r.cf.commander.send_full_state_setpoint(
                 list(ref.position), list(ref.velocity), list(ref.acceleration), _quat_of_yaw(ref.yaw), 0.0, 0.0, 0.0)
             r.sent["setpoints"] += 1
+            if attitude is not None:
+                r.cf.appchannel.send_packet(attitude)
+                r.sent["reference_packets"] += 1
 
     def _sample(self, now: float) -> None:
         """The log contract's sampled topics, all at one time stamp (see telemetry.py)."""
@@ -88,7 +98,9 @@ class Supervisor:
         t_ns = self.recorder.t_ns(now)
         frame = self.tracker.snapshot()
         if frame is not None and now - frame.stamp < self.settings.mocap.max_gap:
-            log.payload_state(t_ns, frame.bodies[self.tracker.payload_body], self.tracker.payload_velocity())
+            attitude = frame.attitudes.get(self.tracker.payload_body) if self.body is not None else None
+            log.payload_state(t_ns, frame.bodies[self.tracker.payload_body], self.tracker.payload_velocity(),
+                              attitude, self.tracker.payload_body_rate() if attitude is not None else None)
         reference = self.payload_reference()
         if reference is not None:
             ref = reference(now - self.recorder.t0)

@@ -5,7 +5,10 @@ Its inputs: its own state from the estimator; the payload from the packed positi
 ctrlTeam.payloadId through the library's tracker (ct_track_update: the velocity by
 differencing over the arrival times, low-pass filtered by ctrlPayload.velAlpha); the team from
 the packed positions of ids ctrlTeam.id0..id9 (id 0: none), each kept at its last value through
-a gap; the setpoint through ct_setpoint_input. It counts its ticks (ctOut.ticks) and says what
+a gap; the setpoint through ct_setpoint_input. A rigid payload (ctrlRigid.type 1): its pose
+from the app channel (firmware.app_channel, what the image's app task receives) through
+ct_track_update_pose, and its reference attitude the last the app channel brought (level and
+still until then). It counts its ticks (ctOut.ticks) and says what
 its last tick did (ctOut.command); its ct_input and ct_output are the ctOut / ctrlPayload log
 variables, which keep their last values while another controller runs.
 """
@@ -14,7 +17,7 @@ from __future__ import annotations
 
 import time
 
-from cabletrans_cli.firmware import io
+from cabletrans_cli.firmware import app_channel, io
 from cabletrans_cli.firmware.native import MAX_ROBOTS, ffi, lib
 from cabletrans_cli.sitl.commander import Setpoint
 from cabletrans_cli.sitl.localization import Localization
@@ -33,7 +36,21 @@ class Glue:
         self.command = lib.CT_COMMAND_TRACK
         self.tick_us = 0.0  # the last tick's duration, ctrlPayload.qpUs
         self._payload_seen: float | None = None  # arrival time of the payload position last tracked
+        self._pose: tuple[float, tuple, tuple] | None = None  # (arrival s, position, attitude), the app channel's
+        self._reference: tuple[tuple, tuple] = ((0.0, 0.0, 0.0, 1.0), (0.0, 0.0, 0.0))  # attitude, body rate
         self.init()
+
+    def app_packet(self, data: bytes, now: float) -> None:
+        """An app-channel packet, as the image's app task takes it: a rigid payload's pose or its
+        reference attitude; anything else is ignored."""
+        parsed = app_channel.parse(data)
+        if parsed is None:
+            return
+        kind, values = parsed
+        if kind == app_channel.PAYLOAD_POSE:
+            self._pose = (now, values[:3], values[3:])
+        else:
+            self._reference = (values[:4], values[4:])
 
     def init(self) -> None:
         """controllerOutOfTreeInit, on every switch to it: no memory (integrals, warm start,
@@ -49,12 +66,15 @@ class Glue:
         inp, stock = onboard.input, onboard.stock
         io.set_robot(inp, estimate)
         peers = self.localization.peers
-        payload_id = int(stock["ctrlTeam.payloadId"])
-        payload = peers.get(payload_id) if payload_id else None
-        if payload is not None and payload[0] != self._payload_seen:
-            interval = payload[0] - self._payload_seen if self._payload_seen is not None else 0.0
-            self._payload_seen = payload[0]
-            lib.ct_track_update(self.track, onboard.params.payload_velocity_alpha, _cvec(payload[1]), interval)
+        if onboard.params.payload_type == lib.CT_PAYLOAD_RIGID:
+            self._track_pose(inp)
+        else:
+            payload_id = int(stock["ctrlTeam.payloadId"])
+            payload = peers.get(payload_id) if payload_id else None
+            if payload is not None and payload[0] != self._payload_seen:
+                interval = payload[0] - self._payload_seen if self._payload_seen is not None else 0.0
+                self._payload_seen = payload[0]
+                lib.ct_track_update(self.track, onboard.params.payload_velocity_alpha, _cvec(payload[1]), interval)
         inp.payload_position = self.track.position
         inp.payload_velocity = self.track.velocity
         for k in range(min(max(int(onboard.params.team_size), 0), MAX_ROBOTS)):
@@ -72,6 +92,20 @@ class Glue:
         self.command = inp.command
         self.tick_us = (time.perf_counter_ns() - start) / 1000.0
         return onboard.output
+
+    def _track_pose(self, inp) -> None:
+        """A rigid payload's newest pose into the track; its attitude, body rate and reference
+        attitude into the input."""
+        pose = self._pose
+        if pose is not None and (self.track.count == 0 or pose[0] != self._payload_seen):
+            interval = pose[0] - self._payload_seen if self._payload_seen is not None and self.track.count else 0.0
+            self._payload_seen = pose[0]
+            attitude = ffi.new("ct_quat *", tuple(pose[2]))[0]
+            lib.ct_track_update_pose(self.track, self.onboard.params.payload_velocity_alpha, _cvec(pose[1]),
+                                     attitude, interval)
+        inp.payload_attitude = self.track.attitude
+        inp.payload_body_rate = self.track.body_rate
+        io.set_attitude_reference(inp, *self._reference)
 
 
 class StockController:

@@ -6,6 +6,7 @@ from __future__ import annotations
 import math
 import random
 
+from cabletrans_cli.firmware import app_channel
 from cabletrans_cli.sitl import crtp
 from cabletrans_cli.sitl.crtp import Packet
 from cabletrans_cli.sitl.service import LINK_TIMEOUT, Counters, Events
@@ -50,11 +51,16 @@ def is_streamed_in(pk: Packet) -> bool:
         return pk.channel == crtp.SETPOINT_CHANNEL
     if is_position(pk):
         return True
+    if pk.port == crtp.PLATFORM and pk.channel == crtp.PLATFORM_APP:
+        return True  # a rigid payload's reference attitude, streamed with the setpoints
     return pk.port == crtp.LINK and pk.channel == crtp.LINK_ECHO
 
 
 def is_position(pk: Packet) -> bool:
-    """External positions and poses, its own or packed ones of the team and the payload."""
+    """External positions and poses, its own or packed ones of the team and the payload, and a
+    rigid payload's pose on the app channel."""
+    if pk.port == crtp.PLATFORM:
+        return pk.channel == crtp.PLATFORM_APP and pk.data[:1] == bytes([app_channel.PAYLOAD_POSE])
     if pk.port != crtp.LOCALIZATION:
         return False
     if pk.channel in (crtp.LOC_POSITION, crtp.LOC_POSITION_PACKED):

@@ -11,7 +11,8 @@ Protocol (docs/sitl.md): every datagram is one JSON object. A client sends
 and receives frames at 100 Hz while subscribed and not paused:
   {"type": "frame", "seq": 17, "t": 0.17, "stamp": 1765690000.17,
    "robots": {"cf1": {"position": [x, y, z], "orientation": [x, y, z, w]}, ...},
-   "payload": {"position": [x, y, z]}}          (payload: null without one)
+   "payload": {"position": [x, y, z]}}          (payload: null without one; a rigid
+                                                 payload's has "orientation" too)
 t is the simulated time in s since the SITL started, stamp the wall clock (Unix time, s).
 """
 
@@ -121,10 +122,18 @@ class MocapStream:
         if not self.clients or self.paused(t):
             return
         positions = [r.position for r in state.robots] + ([state.payload.position] if state.payload is not None else [])
+        payload_attitude = state.payload.attitude if state.payload is not None else None
         if self.model is not None:
             positions = self.model.capture(positions)
+            if payload_attitude is not None:
+                payload_attitude = self.model.capture_attitude(payload_attitude)
             if self.model.dropped():
                 return
+        payload = None
+        if state.payload is not None:
+            payload = {"position": positions[-1]}
+            if payload_attitude is not None:
+                payload["orientation"] = payload_attitude
         frame = {
             "type": "frame",
             "seq": self.seq,
@@ -134,7 +143,7 @@ class MocapStream:
                 name: {"position": p, "orientation": r.attitude}
                 for name, p, r in zip(self.robots, positions, state.robots)
             },
-            "payload": None if state.payload is None else {"position": positions[-1]},
+            "payload": payload,
         }
         self._coming.append((t + (self.model.delay if self.model is not None else 0.0), orjson.dumps(frame)))
         self._release(t)

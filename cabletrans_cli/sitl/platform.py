@@ -15,10 +15,12 @@ DEVICE_TYPE = b"CF21"
 
 
 class Platform:
-    def __init__(self, supervisor: Supervisor, counters: Counters, firmware_version: str):
+    def __init__(self, supervisor: Supervisor, counters: Counters, firmware_version: str, app_channel=None):
+        """app_channel: (data, now) -> None, the app task's receiver (None: the image has none)."""
         self.supervisor = supervisor
         self.counters = counters
         self.firmware_version = firmware_version.encode("ascii")  # the release's tag, as the image reports it
+        self.app_channel = app_channel
 
     def handle_link(self, pk: Packet, now: float):
         if pk.channel == crtp.LINK_ECHO:
@@ -45,7 +47,11 @@ class Platform:
             if pk.data[0] == crtp.PLATFORM_ARMING and len(pk.data) >= 2:
                 self.supervisor.request_arming(bool(pk.data[1]))
             return [pk]  # the firmware echoes platform commands
-        self.counters.unsupported += 1  # app channel
+        if pk.channel == crtp.PLATFORM_APP and self.app_channel is not None:
+            self.counters.app_packets += 1
+            self.app_channel(pk.data, now)  # the out-of-tree build's app task takes it
+            return []
+        self.counters.unsupported += 1
         return []
 
     def handle_mem(self, pk: Packet, now: float):

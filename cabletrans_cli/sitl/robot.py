@@ -64,10 +64,11 @@ class VirtualCrazyflie:
         self._position_loss = config.sensing.radio_loss if config.sensing is not None else 0.0
         self.supervisor = Supervisor(self.events)
         self.commander = Commander(self.counters, self.events)
-        self.platform = Platform(self.supervisor, self.counters, release.name)
         self.params = ParamService(table, self.onboard, self.events)
         self.localization = Localization(robot.packed_id, self.onboard, self.supervisor, self.counters)
         glue = Glue(self.onboard, self.localization, index) if release.payload_controller is not None else None
+        self.platform = Platform(self.supervisor, self.counters, release.name,
+                                 glue.app_packet if glue is not None else None)
         self.stabilizer = Stabilizer(release, self.onboard, self.commander, self.supervisor, self.localization,
                                      glue, self.events, len(config.robots))
         self.logging = LogService(table, [self._log_source(var) for var in table.logs], self.link,

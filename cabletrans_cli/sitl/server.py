@@ -453,6 +453,7 @@ class SitlServer:
                 "external_positions": robot.counters.extpos,
                 "team_positions": robot.counters.team_positions,
                 "payload_positions": robot.counters.payload_positions,
+                "app_packets": robot.counters.app_packets,
                 "supervisor": robot.supervisor.state.name,
                 "emergency_stopped": robot.supervisor.estop_requested,
             }

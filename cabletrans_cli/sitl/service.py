@@ -33,6 +33,7 @@ class Counters:
     extpos: int = 0  # external positions / poses of this robot
     team_positions: int = 0  # packed positions of the other team members (ctrlTeam.idK)
     payload_positions: int = 0  # packed positions of the payload (ctrlTeam.payloadId)
+    app_packets: int = 0  # app-channel packets taken by the image's app task (a rigid payload's pose, reference)
     setpoints: int = 0
 
 

@@ -11,7 +11,11 @@
  *   payload        peer localization entry of id ctrlTeam.payloadId (packed external
  *                  positions from the mocap host), through ct_track_update: the velocity by
  *                  differencing successive positions over their reception ticks, low-pass
- *                  filtered by ctrlPayload.velAlpha
+ *                  filtered by ctrlPayload.velAlpha. A rigid payload (ctrlRigid.type 1): its
+ *                  pose from the app channel (appMain below), through ct_track_update_pose,
+ *                  which also differences its attitudes into its body rate
+ *   reference      a rigid payload's reference attitude and body rate: the last the app
+ *                  channel brought (level and still until then)
  *   team           peer localization entries of ids ctrlTeam.id0 .. id9 (own row: own state;
  *                  id 0: none, peer localization would answer with an unused all-zero entry)
  *   setpoint       every field the stock controllers read (modes, position, velocity,
@@ -34,6 +38,7 @@
 #include "FreeRTOS.h"
 #include "task.h"
 
+#include "app_channel.h"
 #include "autoconf.h" /* CONFIG_CONTROLLER_OOT: controller.h declares ControllerTypeOot */
 #include "controller.h"
 #include "log.h"
@@ -70,11 +75,41 @@ static const uint8_t *const team_ids[CT_MAX_ROBOTS] = {
     &ct_glue_ctrlTeam_id8, &ct_glue_ctrlTeam_id9,
 };
 
+/* A rigid payload's pose and reference attitude as the app channel brings them
+   (cabletrans_cli/firmware/app_channel.py, docs/flight.md): one kind byte, then 7 float32.
+   The app task writes them, the stabilizer task reads them, each under a critical section. */
+#define CT_APP_PAYLOAD_POSE 1        /* position (m), attitude (x, y, z, w) */
+#define CT_APP_ATTITUDE_REFERENCE 2  /* attitude (x, y, z, w), body rate (rad/s) */
+#define CT_APP_SIZE (1 + 7 * 4)
+static float s_app_pose[7], s_app_reference[7] = {0.0f, 0.0f, 0.0f, 1.0f, 0.0f, 0.0f, 0.0f};
+static uint32_t s_app_pose_tick, s_app_pose_count; /* reception tick, poses received */
+static uint32_t s_pose_count;                       /* the count of the pose last tracked */
+
 void appMain(void)
 {
-  /* the app layer wants an entry point; the controller runs in the stabilizer task */
+  /* the app layer's task: the controller itself runs in the stabilizer task */
+  uint8_t data[APPCHANNEL_MTU];
   while (1) {
-    vTaskDelay(M2T(2000));
+    const size_t size = appchannelReceiveDataPacket(data, sizeof(data), APPCHANNEL_WAIT_FOREVER);
+    if (size != CT_APP_SIZE || (data[0] != CT_APP_PAYLOAD_POSE && data[0] != CT_APP_ATTITUDE_REFERENCE)) {
+      continue;
+    }
+    float values[7];
+    memcpy(values, data + 1, sizeof(values));
+    int finite = 1;
+    for (int k = 0; k < 7; k++) finite = finite && isfinite(values[k]);
+    if (!finite) {
+      continue;
+    }
+    taskENTER_CRITICAL();
+    if (data[0] == CT_APP_PAYLOAD_POSE) {
+      memcpy(s_app_pose, values, sizeof(values));
+      s_app_pose_tick = xTaskGetTickCount();
+      s_app_pose_count++;
+    } else {
+      memcpy(s_app_reference, values, sizeof(values));
+    }
+    taskEXIT_CRITICAL();
   }
 }
 
@@ -123,6 +158,33 @@ static void set_vec(ct_vec3 *v, float x, float y, float z)
 
 /* read_payload and read_setpoint stay out of line: their locals would otherwise widen the
    frame of controllerOutOfTree, which is on the stabilizer task's deepest stack chain */
+/* a rigid payload's newest pose into the track, and its reference attitude */
+__attribute__((noinline)) static void read_rigid_payload(ct_input *in)
+{
+  float pose[7], reference[7];
+  uint32_t tick, count;
+  taskENTER_CRITICAL();
+  memcpy(pose, s_app_pose, sizeof(pose));
+  memcpy(reference, s_app_reference, sizeof(reference));
+  tick = s_app_pose_tick;
+  count = s_app_pose_count;
+  taskEXIT_CRITICAL();
+  if (count != 0 && (s_payload.count == 0 || count != s_pose_count)) { /* new, or the track was reset */
+    const float dt = s_payload.count > 0 ? (float)(tick - s_payload_tick) / (float)configTICK_RATE_HZ : 0.0f;
+    ct_vec3 position;
+    set_vec(&position, pose[0], pose[1], pose[2]);
+    const ct_quat attitude = {pose[3], pose[4], pose[5], pose[6]};
+    ct_track_update_pose(&s_payload, s_params.payload_velocity_alpha, position, attitude, dt);
+    s_payload_tick = tick;
+    s_pose_count = count;
+  }
+  in->payload_attitude = s_payload.attitude;
+  in->payload_body_rate = s_payload.body_rate;
+  const ct_quat target = {reference[0], reference[1], reference[2], reference[3]};
+  in->ref_attitude = target;
+  set_vec(&in->ref_body_rate, reference[4], reference[5], reference[6]);
+}
+
 __attribute__((noinline)) static void read_payload(void)
 {
   const peerLocalizationOtherPosition_t *p = ct_glue_ctrlTeam_payloadId
@@ -178,7 +240,11 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const s
   in->attitude.w = state->attitudeQuaternion.w;
   set_vec(&in->body_rate, sensors->gyro.x * DEG_TO_RAD, sensors->gyro.y * DEG_TO_RAD, sensors->gyro.z * DEG_TO_RAD);
 
-  read_payload();
+  if (s_params.payload_type == CT_PAYLOAD_RIGID) {
+    read_rigid_payload(in);
+  } else {
+    read_payload();
+  }
   in->payload_position = s_payload.position;
   in->payload_velocity = s_payload.velocity;
   for (int k = 0; k < s_params.team_size && k < CT_MAX_ROBOTS; k++) {
@@ -219,6 +285,7 @@ void controllerOutOfTree(control_t *control, const setpoint_t *setpoint, const s
 #define CT_PG_ctrlPos(x) x
 #define CT_PG_ctrlPayload(x) x
 #define CT_PG_ctrlQp(x) x
+#define CT_PG_ctrlRigid(x) x
 #define CT_PG_ctrlHyperplanes(x) x
 #define CT_PG_ctrlTeam(x) x
 #define CT_LG_stateEstimate(x)
