@@ -14,6 +14,7 @@ from enum import Enum
 from pathlib import Path
 from typing import Literal, NamedTuple, Optional, Union
 
+from cabletrans_cli import vec3 as v
 from cabletrans_cli.model import CONTACT_HALF_SIZE, GROUND_TOLERANCE, RobotModel
 from cabletrans_cli.vec3 import Mat, Quat, Vec
 
@@ -148,7 +149,10 @@ class PayloadConfig:
     velocity: Vec  # m/s, at the start
     packed_id: int  # id of its packed external positions (flight.mocap.payload_id)
     mocap_body: str  # its rigid body in the motion-capture system
-    radius: float = 0.02  # m, the sphere it is for contact (physics: hybrid)
+    # m, how far its contact shape reaches beyond its centre (physics: hybrid): a point mass's
+    # sphere; a rigid payload's shape is every point this close to the hull of its centre and
+    # attachment points (a plate's half thickness, a bar's radius)
+    radius: float = 0.02
     rigid: Optional[RigidBody] = None  # None: a point mass
 
 
@@ -338,8 +342,20 @@ class TeamConfig:
         if self.physics is not PhysicsModel.hybrid or self.ground_height is None or self.payload is None:
             return False
         resting = [r.start_position[2] - CONTACT_HALF_SIZE[2] for r in self.robots]
-        resting.append(self.payload.position[2] - self.payload.radius)
+        resting.append(self.payload_bottom)
         return min(resting) <= self.ground_height + GROUND_TOLERANCE
+
+    @property
+    def payload_bottom(self) -> float:
+        """m: the world z of the payload's lowest point at the start, its contact shape's
+        (physics/hybrid.py): its centre's, or the lowest of a rigid payload's centre and
+        attachment points, less payload.radius."""
+        p = self.payload
+        low = p.position[2]
+        if p.rigid is not None:
+            R = v.quat_to_matrix(p.rigid.attitude)
+            low = min([low] + [p.position[2] + v.mat_vec(R, r.attachment)[2] for r in self.robots])
+        return low - p.radius
 
     @property
     def robot_names(self) -> list[str]:

@@ -2,7 +2,9 @@
 
 The model (built from the config as MJCF text, `mjcf`):
 - every robot a free body with its mass and diagonal inertia, a box for contact
-  (model.CONTACT_HALF_SIZE); the payload a free body, a sphere of payload.radius;
+  (model.CONTACT_HALF_SIZE); the payload a free body, a sphere of payload.radius (a rigid
+  payload: every point within payload.radius of the hull of its centre and attachment points,
+  `payload_shape`);
 - each cable a spatial tendon from the robot's centre to the payload's with a length limit at
   its length: no force while it is shorter (slack), a one-sided constraint when it is taut,
   stiff enough that it stretches by micrometres under the team's loads;
@@ -267,7 +269,7 @@ def mjcf(config: TeamConfig) -> str:
     dt = config.physics_step
     tau = config.motors.time_constant
     hx, hy, hz = CONTACT_HALF_SIZE
-    bodies, actuators, tendons, sensors = [], [], [], []
+    bodies, actuators, tendons, sensors, assets = [], [], [], [], []
     dyn = f'dyntype="filterexact" dynprm="{tau!r}"' if tau > 0.0 else ""
     for r in config.robots:
         m, name = r.model, _body(r.index)
@@ -291,10 +293,14 @@ def mjcf(config: TeamConfig) -> str:
             ends = [f"{PAYLOAD}{r.index}" for r in config.robots]
             sites += "".join(f'<site name="{end}" pos="{r.attachment[0]!r} {r.attachment[1]!r} {r.attachment[2]!r}"/>'
                              for end, r in zip(ends, config.robots))
+        shape = f'<geom type="sphere" size="{p.radius!r}" mass="0"/>'
+        if p.rigid is not None:
+            mesh, shape = payload_shape([r.attachment for r in config.robots], p.radius)
+            assets += [mesh] if mesh else []
         bodies.append(
             f'<body name="{PAYLOAD}"><freejoint/>'
             f'<inertial pos="0 0 0" mass="{p.mass!r}" diaginertia="{inertia[0]!r} {inertia[1]!r} {inertia[2]!r}"/>'
-            f'<geom type="sphere" size="{p.radius!r}" mass="0"/>{sites}</body>'
+            f'{shape}{sites}</body>'
         )
         stiffness = CABLE_TIME_CONSTANT_STEPS * dt
         for r, end in zip(config.robots, ends):
@@ -311,9 +317,74 @@ def mjcf(config: TeamConfig) -> str:
     return (
         '<mujoco model="cabletrans">'
         f'<option timestep="{dt!r}" gravity="0 0 {-config.gravity!r}" integrator="Euler"/>'
-        f'<worldbody>{ground}{"".join(bodies)}</worldbody>'
+        + (f'<asset>{"".join(assets)}</asset>' if assets else "")
+        +         f'<worldbody>{ground}{"".join(bodies)}</worldbody>'
         + (f'<tendon>{"".join(tendons)}</tendon>' if tendons else "")
         + (f'<sensor>{"".join(sensors)}</sensor>' if sensors else "")
         + f'<actuator>{"".join(actuators)}</actuator>'
         "</mujoco>"
     )
+
+
+def payload_shape(attachments: Sequence[Vec], radius: float) -> tuple[str, str]:
+    """(an MJCF mesh asset or "", the geoms) of a rigid payload's contact shape, in its body
+    frame: every point within `radius` of the convex hull of its centre and its attachment
+    points. A single point is a sphere; points on a line (a bar) a capsule; points in a plane
+    (a plate) exactly: the prism of their hull `radius` thick on either side, with a capsule
+    along each edge of the hull for its rim; points spanning space: the hull of each point
+    moved `radius` along 26 directions (the cube's faces, edges and corners), which reaches at
+    least 0.89 `radius` beyond the hull."""
+    points = np.array([(0.0, 0.0, 0.0), *attachments], dtype=float)
+    spread = points - points.mean(axis=0)
+    _, sizes, axes = np.linalg.svd(spread)
+    scale = max(float(np.abs(points).max()), radius)
+    flat = sizes <= 1e-9 * scale * math.sqrt(len(points))  # directions the points do not span
+    r = repr(float(radius))
+
+    def capsule(a, b) -> str:
+        return (f'<geom type="capsule" fromto="{_xyz(a)} {_xyz(b)}" size="{r}" mass="0"/>'
+                if np.linalg.norm(b - a) > 1e-9 * scale else f'<geom type="sphere" pos="{_xyz(a)}" size="{r}" mass="0"/>')
+
+    def mesh(vertices) -> tuple[str, str]:
+        text = " ".join(_xyz(x) for x in vertices)
+        return (f'<mesh name="{PAYLOAD}" vertex="{text}"/>', f'<geom type="mesh" mesh="{PAYLOAD}" mass="0"/>')
+
+    spanned = int((~flat).sum())
+    if spanned == 0:
+        return "", capsule(points[0], points[0])
+    if spanned == 1:
+        along = spread @ axes[0]
+        return "", capsule(points[int(along.argmin())], points[int(along.argmax())])
+    if spanned == 2:
+        corners = points[_hull_2d(spread @ axes[0], spread @ axes[1])]
+        normal = radius * axes[2]
+        asset, prism = mesh([*(corners + normal), *(corners - normal)])
+        rim = "".join(capsule(a, b) for a, b in zip(corners, np.roll(corners, -1, axis=0)))
+        return asset, prism + rim
+    steps = (-1.0, 0.0, 1.0)
+    directions = [np.array(d) / np.linalg.norm(d) for d in
+                  ((i, j, k) for i in steps for j in steps for k in steps) if any(d)]
+    return mesh([p + radius * d for p in points for d in directions])
+
+
+def _hull_2d(x: np.ndarray, y: np.ndarray) -> list[int]:
+    """The indices of the convex hull's corners of the points (x, y), counter-clockwise
+    (Andrew's monotone chain)."""
+    order = sorted(range(len(x)), key=lambda k: (x[k], y[k]))
+
+    def turns_left(o: int, a: int, b: int) -> bool:
+        return (x[a] - x[o]) * (y[b] - y[o]) - (y[a] - y[o]) * (x[b] - x[o]) > 0.0
+
+    chains = []
+    for sequence in (order, order[::-1]):
+        chain: list[int] = []
+        for k in sequence:
+            while len(chain) >= 2 and not turns_left(chain[-2], chain[-1], k):
+                chain.pop()
+            chain.append(k)
+        chains.append(chain[:-1])
+    return chains[0] + chains[1]
+
+
+def _xyz(point) -> str:
+    return " ".join(repr(float(c)) for c in point)

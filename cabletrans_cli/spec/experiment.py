@@ -84,10 +84,12 @@ class Experiment(Model):
                         "only with physics: hybrid (taut cables start at payload position - length * direction)",
                         f"robots[{i}].position",
                     )
-                reach = math.dist(robot.position, self.payload.position)
+                # from where its cable meets the payload: the centre, or a rigid payload's attachment point
+                reach = math.dist(robot.position, self.attachment_point(robot))
                 if reach > robot.cable.length + 1e-6:
+                    where = "the payload's start" if robot.attachment is None else "its attachment point at the start"
                     raise Problem(
-                        f"{show(round(reach, 4))} m from the payload's start, beyond its {show(robot.cable.length)} m cable",
+                        f"{show(round(reach, 4))} m from {where}, beyond its {show(robot.cable.length)} m cable",
                         f"robots[{i}].position",
                     )
             if self.payload is None and robot.cable is not None:
@@ -137,7 +139,13 @@ class Experiment(Model):
             return
         floor = self.ground.height
         hybrid = self.physics == "hybrid"
-        if self.payload is not None:
+        if self.payload is not None and hybrid and self.payload.type == "rigid":
+            bottom = self.payload_bottom()
+            if bottom < floor - 1e-6:
+                raise Problem(f"the payload's lowest point (its centre or an attachment point, less payload.radius) is "
+                              f"{show(round(floor - bottom, 4))} m below ground.height ({show(floor)})",
+                              "payload.position")
+        elif self.payload is not None:
             low = floor + (self.payload.radius if hybrid else 0.0)
             z = self.payload.position[2]
             if z < low - 1e-6:
@@ -156,7 +164,7 @@ class Experiment(Model):
                                   f"robots[{i}].position")
             resting = [p[2] - CONTACT_HALF_SIZE[2] for p in self.start_positions()]
             if self.payload is not None:
-                resting.append(self.payload.position[2] - self.payload.radius)
+                resting.append(self.payload_bottom())
             if self.payload is not None and min(resting) <= floor + GROUND_TOLERANCE and self.flight is None:
                 raise Problem("required when the team starts on the ground: the run is then the whole flight, "
                               "and this section says how to fly it (a sim-only spec may say flight: {mocap: {type: mock}})",
@@ -166,6 +174,15 @@ class Experiment(Model):
     def control_substeps(self) -> int:
         """Physics steps per controller step."""
         return round((1.0 / self.control_rate) / self.physics_step)
+
+    def payload_bottom(self) -> float:
+        """m: the world z of the payload's lowest point at the start for contact (physics:
+        hybrid): its centre's, or the lowest of a rigid payload's centre and attachment points,
+        less payload.radius."""
+        low = self.payload.position[2]  # type: ignore[union-attr]
+        if self.payload.type == "rigid":  # type: ignore[union-attr]
+            low = min([low] + [self.attachment_point(r)[2] for r in self.robots])
+        return low - self.payload.radius  # type: ignore[union-attr]
 
     def formation(self) -> tuple[Vec, ...]:
         """Each robot's point of the start formation (m): on its taut cable above its attachment
