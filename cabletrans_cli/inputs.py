@@ -72,15 +72,12 @@ def check(config: TeamConfig, source: str, target: Target = Target.sim) -> None:
 
 
 def _rigid_payload_problem(config: TeamConfig, target: Target) -> str | None:
-    """What cannot run a rigid payload yet: it flies with the Python controllers, on either
-    physics, from the air."""
+    """What cannot run a rigid payload yet: it flies in `sim` with the Python controllers, on
+    either physics, from the air or (hybrid) from the ground."""
     if not config.has_rigid_payload:
         return None
     if target in (Target.sitl, Target.fly):
         return f"payload.type: rigid: `cabletrans {target.value}` does not carry a rigid payload yet (sim does)"
     if config.controller.implementation is Implementation.firmware:
         return "controller.implementation: a rigid payload runs with the Python controllers only (the firmware's is to come)"
-    if config.starts_on_ground:
-        return ("payload.position: a rigid payload starts in the air (on the hybrid physics its contact with the "
-                "ground is a sphere's, and a flight from the ground is to come)")
     return None

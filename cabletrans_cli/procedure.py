@@ -9,13 +9,14 @@ simulation can drive it in process. Times are seconds on the driver's clock.
 
 - takeoff: arm every robot and stream it from where it is to its formation point (minimum
   jerk, the single-robot controller);
-- taut: every cable within `taut_tolerance` of its length for `taut_hold` (else land after
-  `taut_timeout`);
+- taut: every cable (robot to payload, or to a rigid payload's attachment point) within
+  `taut_tolerance` of its length for `taut_hold` (else land after `taut_timeout`);
 - switch: stabilizer.controller = each robot's payload controller (the value its firmware
   says runs it); a robot's stream turns to the payload's reference the moment the robot shows
   that it runs it (else land after SWITCH_TIMEOUT);
 - track: the payload reference: a blend from where the payload is onto the config's reference
-  (`transition`), the reference (`duration`), its last point (`hold`);
+  (`transition`), the reference (`duration`), its last point (`hold`); a rigid payload's
+  attitude alike;
 - switch_back: stabilizer.controller = the single-robot controller; each robot's stream holds
   it where it is as it confirms; SETTLE_BEFORE_LAND of that;
 - land: the high-level commander lands every robot it can reach; it counts as landed when, as
@@ -36,8 +37,14 @@ from typing import Callable, NamedTuple, Optional, Sequence
 
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import TeamConfig
-from cabletrans_cli.control.trajectory import Reference, make_trajectory
-from cabletrans_cli.vec3 import Vec
+from cabletrans_cli.control.trajectory import (
+    AttitudeReference,
+    Reference,
+    attitude_blend,
+    make_trajectory,
+    reference_attitude,
+)
+from cabletrans_cli.vec3 import Quat, Vec
 
 PERIOD = 0.01  # s between a driver's looks at the procedure (fly's main loop, a simulated flight)
 SWITCH_TIMEOUT = 1.0  # s for every robot to confirm a controller switch
@@ -78,6 +85,7 @@ class Observation(NamedTuple):
     controllers: tuple[Optional[int], ...]  # each robot's confirmed stabilizer.controller
     lost: tuple[Optional[str], ...]  # why a robot's link is gone, None while it is up
     supervisors: tuple[Optional[int], ...]  # each robot's supervisor.info bits (None: not heard yet)
+    payload_attitude: Optional[Quat] = None  # a rigid payload's in that frame (None: not measured)
 
 
 # -- what the procedure asks the driver to do ------------------------------------------------
@@ -172,9 +180,14 @@ def min_jerk(start: Vec, goal: Vec, t_start: float, duration: float, yaw: float 
 
 class PayloadReference:
     """What the payload controller tracks: a blend from the measured payload position onto the
-    config's reference (transition s), the reference (duration s), then its last point (hold)."""
+    config's reference (transition s), the reference (duration s), then its last point (hold).
+    A rigid payload's attitude alike (`attitude`: its measured attitude, the attitude its
+    reference holds at the reference's start and that attitude's steady body rate): blended
+    from where the payload lies onto the reference's, which then turns from the reference's
+    start."""
 
-    def __init__(self, start: Vec, trajectory, t_start: float, transition: float, duration: float):
+    def __init__(self, start: Vec, trajectory, t_start: float, transition: float, duration: float,
+                 attitude: tuple[Quat, Quat, Vec] | None = None):
         self.trajectory = trajectory
         self.t_start = t_start
         self.transition = transition
@@ -182,14 +195,25 @@ class PayloadReference:
         first = trajectory(0.0)
         self.blend = min_jerk(start, first.position, t_start, transition, first.yaw)
         self.end = trajectory(duration)
+        self.turn = None
+        if attitude is not None:
+            measured, self.held, self.rate = attitude
+            self.turn = attitude_blend(measured, self.held, transition)
+            self.end_attitude = AttitudeReference(reference_attitude(self.held, self.rate, duration), v.ZERO)
 
     def __call__(self, now: float) -> Reference:
         t = now - self.t_start
         if t < self.transition:
-            return self.blend(now)
+            reference = self.blend(now)
+            return reference if self.turn is None else reference._replace(payload_attitude=self.turn(t))
         if t < self.transition + self.duration:
-            return self.trajectory(t - self.transition)
-        return Reference(self.end.position, v.ZERO, v.ZERO, self.end.yaw)
+            reference = self.trajectory(t - self.transition)
+            if self.turn is None:
+                return reference
+            attitude = AttitudeReference(reference_attitude(self.held, self.rate, t - self.transition), self.rate)
+            return reference._replace(payload_attitude=attitude)
+        return Reference(self.end.position, v.ZERO, v.ZERO, self.end.yaw,
+                         None if self.turn is None else self.end_attitude)
 
 
 def hold(position: Vec) -> Target:
@@ -212,6 +236,8 @@ class Procedure:
         self.names = config.robot_names
         self.formation = [r.formation for r in config.robots]
         self.cables = [r.cable.length for r in config.robots]
+        self.attachments = [r.attachment for r in config.robots]  # m, a rigid payload's, body frame
+        self.rigid = config.payload.rigid
         self.trajectory = make_trajectory(config.reference)
         self.duration = config.duration
         self.phase = Phase.idle
@@ -304,7 +330,7 @@ class Procedure:
         frame = obs.payload is not None and None not in obs.robots
         if frame:
             for i, (name, p) in enumerate(zip(self.names, obs.robots)):
-                d = v.norm(v.sub(p, obs.payload))
+                d = v.norm(v.sub(p, self._cable_end(obs, i)))
                 if abs(d - self.cables[i]) > s.taut_tolerance:
                     slack.append(f"{name} {d:.3f} m of {self.cables[i]:g} m")
         if frame and not slack:
@@ -321,7 +347,12 @@ class Procedure:
     def _begin_switch(self, obs: Observation) -> list[Action]:
         s = self.settings
         self.phase = Phase.switch
-        self.payload_reference = PayloadReference(obs.payload, self.trajectory, obs.t, s.transition, self.duration)
+        attitude = None
+        if self.rigid is not None:  # the payload's attitude blended from where it lies, as its position
+            measured = obs.payload_attitude if obs.payload_attitude is not None else self.rigid.attitude
+            attitude = (measured, self.rigid.held_attitude, self.rigid.held_rate)
+        self.payload_reference = PayloadReference(obs.payload, self.trajectory, obs.t, s.transition, self.duration,
+                                                  attitude)
         actions: list[Action] = [PhaseStarted(Phase.switch.value)]
         self._asked_payload = set(self._alive(obs))
         self._back = False
@@ -468,6 +499,13 @@ class Procedure:
         for reason in faults[:1]:
             actions += self.abort(obs, reason)
         return actions
+
+    def _cable_end(self, obs: Observation, i: int) -> Vec:
+        """Where robot i's cable meets the payload in the frame: a rigid payload's attachment
+        point (its centre while its attitude is not measured), else the payload."""
+        if obs.payload_attitude is None:
+            return obs.payload
+        return v.add(obs.payload, v.mat_vec(v.quat_to_matrix(obs.payload_attitude), self.attachments[i]))
 
     def _where(self, obs: Observation, i: int, fallback: bool = True) -> Vec | None:
         """Where a robot is: mocap if fresh, else its own estimate, else (fallback) its formation

@@ -148,6 +148,7 @@ class SimulatedFlight:
             controllers=tuple(self.running),
             lost=(None,) * n,
             supervisors=(None,) * n,
+            payload_attitude=state.payload.attitude,
         )
 
     def _carry_out(self, t: float, state, actions) -> list:

@@ -146,6 +146,18 @@ def quat_integrate(q: Quat, body_rate: Vec, dt: float) -> Quat:
     return (x / n, y / n, z / n, w / n)
 
 
+def quat_turn(a: Quat, b: Quat) -> Vec:
+    """The rotation vector (rad, a's body frame) that turns attitude a into b: log(a^-1 b)."""
+    x, y, z, w = quat_multiply((-a[0], -a[1], -a[2], a[3]), b)
+    if w < 0.0:  # the shorter way round
+        x, y, z, w = -x, -y, -z, -w
+    s = math.sqrt(x * x + y * y + z * z)
+    if s < 1e-12:
+        return (2.0 * x, 2.0 * y, 2.0 * z)
+    angle = 2.0 * math.atan2(s, w)
+    return (x * angle / s, y * angle / s, z * angle / s)
+
+
 def quat_to_matrix(q: Quat) -> Mat:
     x, y, z, w = q
     xx, yy, zz = x * x, y * y, z * z

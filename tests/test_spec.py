@@ -664,8 +664,9 @@ def test_rigid_payload_fields_are_refused_on_a_point_mass():
     "change, target, expected",
     [
         ({"controller": {"implementation": "firmware"}}, "sim", "controller.implementation: a rigid payload runs with the Python controllers only"),
-        ({"physics": "hybrid", "ground": {"height": -0.02}, "flight": {"mocap": {"type": "mock"}}}, "sim",
-         "payload.position: a rigid payload starts in the air"),
+        ({"physics": "hybrid", "ground": {"height": -0.02}, "flight": {"mocap": {"type": "mock"}},
+          "controller": {"implementation": "firmware"}}, "sim",
+         "controller.implementation: a rigid payload runs with the Python controllers only"),
         ({}, "sitl", "payload.type: rigid: `cabletrans sitl` does not carry a rigid payload yet"),
         ({}, "fly", "payload.type: rigid: `cabletrans fly` does not carry a rigid payload yet"),
     ],

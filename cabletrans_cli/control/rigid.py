@@ -22,7 +22,7 @@ from cabletrans_cli.config import AttitudeGains
 from cabletrans_cli.control.cascade import PayloadController
 from cabletrans_cli.control.interface import ControlOutput, Measurement
 from cabletrans_cli.control.lee import finish
-from cabletrans_cli.control.trajectory import Reference
+from cabletrans_cli.control.trajectory import Reference, reference_attitude
 from cabletrans_cli.state import PayloadState
 from cabletrans_cli.vec3 import Mat, Quat, Vec
 
@@ -42,11 +42,6 @@ def attitude_moment(attitude: Quat, body_rate: Vec, target: Quat, target_rate: V
     return v.sub(v.sub(gyroscopic, feedback), v.mat_vec(inertia, v.cross(body_rate, carried)))
 
 
-def reference_attitude(attitude: Quat, rate: Vec, t: float) -> Quat:
-    """The reference attitude at time t (s): `attitude` turned at the steady body rate `rate`."""
-    return v.quat_integrate(attitude, rate, t) if any(rate) else attitude
-
-
 class RigidPayloadController(PayloadController):
     def __init__(self, *args, attachment: Vec, inertia: Mat, payload_attitude_gains: AttitudeGains,
                  attitude: Quat = v.IDENTITY_QUAT, attitude_rate: Vec = v.ZERO, **kwargs):
@@ -63,8 +58,11 @@ class RigidPayloadController(PayloadController):
     def update(self, t: float, measurement: Measurement, reference: Reference) -> ControlOutput:
         payload, me = measurement.payload, measurement.robot
         force = self.payload_force(payload, reference)
-        target = reference_attitude(self.attitude, self.attitude_rate, t)
-        moment = attitude_moment(payload.attitude, payload.body_rate, target, self.attitude_rate, self.inertia,
+        if reference.payload_attitude is not None:  # a flight's: blended from where the payload lay
+            target, target_rate = reference.payload_attitude
+        else:
+            target, target_rate = reference_attitude(self.attitude, self.attitude_rate, t), self.attitude_rate
+        moment = attitude_moment(payload.attitude, payload.body_rate, target, target_rate, self.inertia,
                                  self.payload_attitude_gains)
         allocation = self.allocator.allocate(force, measurement.team, payload.position, moment, payload.attitude)
         mu = allocation.mu[self.index]

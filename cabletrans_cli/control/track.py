@@ -4,8 +4,6 @@ rigid payload also its attitude, and its body rate from the attitudes received, 
 
 from __future__ import annotations
 
-import math
-
 from cabletrans_cli import vec3 as v
 from cabletrans_cli.vec3 import Quat, Vec
 
@@ -30,7 +28,7 @@ class PayloadTrack:
             quotient = v.scale(1.0 / dt, v.sub(position, self.position))
             self.velocity = self._filtered(self.velocity, quotient)
             if attitude is not None and self.attitude is not None:
-                self.body_rate = self._filtered(self.body_rate, v.scale(1.0 / dt, turn(self.attitude, attitude)))
+                self.body_rate = self._filtered(self.body_rate, v.scale(1.0 / dt, v.quat_turn(self.attitude, attitude)))
         self.position = position
         self.attitude = attitude
         self.count = min(self.count + 1, 2)
@@ -38,14 +36,3 @@ class PayloadTrack:
     def _filtered(self, last: Vec, quotient: Vec) -> Vec:
         return v.add(v.scale(self.alpha, last), v.scale(1.0 - self.alpha, quotient)) if self.count > 1 else quotient
 
-
-def turn(a: Quat, b: Quat) -> Vec:
-    """The rotation vector (rad, a's body frame) that turns attitude a into b: log(a^-1 b)."""
-    x, y, z, w = v.quat_multiply((-a[0], -a[1], -a[2], a[3]), b)
-    if w < 0.0:  # the shorter way round
-        x, y, z, w = -x, -y, -z, -w
-    s = math.sqrt(x * x + y * y + z * z)
-    if s < 1e-12:
-        return (2.0 * x, 2.0 * y, 2.0 * z)
-    angle = 2.0 * math.atan2(s, w)
-    return (x * angle / s, y * angle / s, z * angle / s)

@@ -9,9 +9,11 @@ from __future__ import annotations
 
 import math
 from bisect import bisect_right
-from typing import Any, NamedTuple, Protocol, Sequence
+from typing import Any, NamedTuple, Optional, Protocol, Sequence
 
 import numpy as np
+
+from cabletrans_cli import vec3 as v
 
 from cabletrans_cli.config import (
     CsvReference,
@@ -25,11 +27,21 @@ Vec3 = tuple[float, float, float]
 _ZERO: Vec3 = (0.0, 0.0, 0.0)
 
 
+class AttitudeReference(NamedTuple):
+    """What a rigid payload's attitude loop tracks: an attitude and its body rate."""
+
+    attitude: tuple[float, float, float, float]  # body to world, (x, y, z, w)
+    body_rate: Vec3  # rad/s, in the body frame of that attitude
+
+
 class Reference(NamedTuple):
     position: Vec3  # m, world frame
     velocity: Vec3  # m/s
     acceleration: Vec3  # m/s^2
     yaw: float  # rad
+    # a rigid payload's attitude at this time; None: the config's (reference.payload_attitude,
+    # turning at reference.payload_rotation), as the trajectories leave it
+    payload_attitude: Optional[AttitudeReference] = None
 
 
 class Trajectory(Protocol):
@@ -245,3 +257,24 @@ def make_trajectory(reference: ReferenceConfig) -> Trajectory:
     if isinstance(reference, CsvReference):
         return CsvTrajectory.from_rows(reference.rows, yaw=reference.yaw)
     raise TypeError(f"not a reference of a config: {reference!r}")
+
+
+def reference_attitude(attitude, rate: Vec3, t: float):
+    """A rigid payload's reference attitude at time t (s): `attitude` (x, y, z, w) turned at the
+    steady body rate `rate` (rad/s) from t = 0."""
+    return v.quat_integrate(attitude, rate, t) if any(rate) else attitude
+
+
+def attitude_blend(start, goal, duration: float):
+    """`tau -> AttitudeReference`: from attitude start to goal (x, y, z, w) at rest, the shorter
+    way round about one axis, on the minimum-jerk profile of a position blend (procedure.min_jerk)
+    over `duration` s; tau is the time since its start (s), clamped to [0, duration]."""
+    angle = v.quat_turn(start, goal)  # rad, start's body frame; the axis stays put in the turning frame
+
+    def at(tau: float) -> AttitudeReference:
+        x = min(max(tau / duration, 0.0), 1.0) if duration > 0.0 else 1.0
+        s = x**3 * (10.0 - 15.0 * x + 6.0 * x * x)
+        ds = 30.0 * x * x * (1.0 - x) ** 2 / duration if duration > 0.0 else 0.0
+        return AttitudeReference(v.quat_integrate(start, angle, s), v.scale(ds, angle))
+
+    return at
