@@ -8,7 +8,8 @@ Cases: experiments/paper_flight_qp.yaml and paper_flight_baseline.yaml (payload 
 the floor, takeoff, taut cables, the payload controller's hover at 0.4 m, landing) with the
 Python controllers and with the C firmware controllers through the bindings, each as a user
 runs it (MCAP log at the spec's rate, Foxglove scene included) and the QP flight again with
-logging cut to 1 Hz to show the logging share. Every run writes its log to a temporary folder.
+logging cut to 1 Hz to show the logging share; and experiments/plate_lift_qp.yaml (a rigid
+plate lifted from the floor to a tilted hover, Python controllers). Every run writes its log to a temporary folder.
 The headline is the best of N repeats, the median is next to it.
 """
 
@@ -52,6 +53,7 @@ def cases() -> list[Case]:
         out.append(Case(f"QP flight, {implementation}", "paper_flight_qp.yaml", implementation))
         out.append(Case(f"QP flight, {implementation}, log at 1 Hz", "paper_flight_qp.yaml", implementation, 1.0))
         out.append(Case(f"baseline flight, {implementation}", "paper_flight_baseline.yaml", implementation))
+    out.append(Case("plate lift, python", "plate_lift_qp.yaml", "python"))  # a rigid payload: Python only
     return out
 
 
@@ -134,7 +136,7 @@ def main(argv: list[str] | None = None) -> int:
     print()
     for r in rows:
         target = TARGETS[r["implementation"]]
-        if r["case"].endswith(r["implementation"]):  # as a user runs it
+        if r["case"].endswith(r["implementation"]) and r["spec"].startswith("paper_"):  # the seed's, as a user runs it
             verdict = "meets" if r["rtf_best"] >= target else "below"
             print(f"{r['case']}: {r['rtf_best']:.1f}x real time, {verdict} the {target:g}x target")
     if args.json:

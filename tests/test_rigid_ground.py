@@ -212,3 +212,19 @@ def angle(q, r) -> float:
     """deg between two attitudes."""
     R, Rr = (np.array(v.quat_to_matrix(x)).reshape(3, 3) for x in (q, r))
     return math.degrees(math.acos(min(1.0, (np.trace(Rr.T @ R) - 1.0) / 2.0)))
+
+
+def test_the_bar_is_lifted_level_and_its_robots_kept_apart(tmp_path):
+    """The bar of bar_hover_qp.yaml from the floor to a hover at 0.5 m: its two cables, on one
+    line through it, cannot turn it about that line; the QP's hyperplanes keep the robots apart."""
+    data = bar_spec()
+    data.update(duration=3.0, reference={"type": "hover", "position": [0, 0, 0.5]})
+    config = config_of(data)
+    result = simulate(config, tmp_path / "bar.mcap")
+    log = read_log(tmp_path / "bar.mcap")
+    assert result.status is Outcome.completed
+    phases = phase_times(log)
+    settled = [m for t, m in samples(log, "/payload/state") if phases["switch_back"] - 0.5 <= t < phases["switch_back"]]
+    assert max(math.dist(m["position"], (0.0, 0.0, 0.5)) for m in settled) < 2e-3
+    assert max(tilt(m["orientation"]) for m in settled) < 0.1
+    assert result.collisions == [] and result.min_distance > config.collision_distance
