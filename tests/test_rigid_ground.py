@@ -228,3 +228,31 @@ def test_the_bar_is_lifted_level_and_its_robots_kept_apart(tmp_path):
     assert max(math.dist(m["position"], (0.0, 0.0, 0.5)) for m in settled) < 2e-3
     assert max(tilt(m["orientation"]) for m in settled) < 0.1
     assert result.collisions == [] and result.min_distance > config.collision_distance
+
+
+@pytest.mark.parametrize("attachments, geoms", [
+    ([(0.0, 0.0, 0.0)] * 2, {"sphere": 1}),  # every cable at the centre: the point mass's sphere
+    ([(0.03, 0.0, 0.0), (-0.03, 0.0, 0.0)], {"capsule": 1}),  # a bar
+    ([(0.15, 0.0, 0.0), (-0.075, 0.13, 0.0), (-0.075, -0.13, 0.0)], {"mesh": 1, "capsule": 3}),  # a plate and its rim
+    ([(0.1, 0.0, 0.0), (0.0, 0.1, 0.0), (0.0, 0.0, 0.1)], {"mesh": 1}),  # spanning space, with the centre
+])
+def test_the_contact_shape_follows_the_points_it_is_made_of(attachments, geoms):
+    import mujoco
+
+    from cabletrans_cli.physics.hybrid import payload_shape
+
+    asset, shape = payload_shape(attachments, 0.005)
+    assert {kind: shape.count(f'type="{kind}"') for kind in geoms} == geoms
+    # six walls 1 m from the centre, facing it: how near the shape comes to each is its reach
+    walls = "".join(f'<geom type="plane" size="1 1 1" pos="{1.0 * a} {1.0 * b} {1.0 * c}" zaxis="{-a} {-b} {-c}"/>'
+                    for a, b, c in np.vstack([np.eye(3), -np.eye(3)]))
+    model = mujoco.MjModel.from_xml_string(
+        f'<mujoco><asset>{asset}</asset><worldbody>{walls}<body><freejoint/>'
+        f'<inertial pos="0 0 0" mass="1" diaginertia="1 1 1"/>{shape}</body></worldbody></mujoco>')
+    data = mujoco.MjData(model)
+    mujoco.mj_forward(model, data)
+    points = np.array([(0.0, 0.0, 0.0), *attachments])
+    for wall, u in enumerate(np.vstack([np.eye(3), -np.eye(3)])):
+        gap = min(mujoco.mj_geomDistance(model, data, wall, g, 2.0, None) for g in range(6, model.ngeom))
+        # along each axis: the farthest point and the radius beyond it (MuJoCo keeps meshes in float32)
+        assert 1.0 - gap == pytest.approx(max(points @ u) + 0.005, abs=1e-7)

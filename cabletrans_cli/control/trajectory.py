@@ -14,7 +14,6 @@ from typing import Any, NamedTuple, Optional, Protocol, Sequence
 import numpy as np
 
 from cabletrans_cli import vec3 as v
-
 from cabletrans_cli.config import (
     CsvReference,
     Figure8Reference,

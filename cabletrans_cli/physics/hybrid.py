@@ -318,7 +318,7 @@ def mjcf(config: TeamConfig) -> str:
         '<mujoco model="cabletrans">'
         f'<option timestep="{dt!r}" gravity="0 0 {-config.gravity!r}" integrator="Euler"/>'
         + (f'<asset>{"".join(assets)}</asset>' if assets else "")
-        +         f'<worldbody>{ground}{"".join(bodies)}</worldbody>'
+        + f'<worldbody>{ground}{"".join(bodies)}</worldbody>'
         + (f'<tendon>{"".join(tendons)}</tendon>' if tendons else "")
         + (f'<sensor>{"".join(sensors)}</sensor>' if sensors else "")
         + f'<actuator>{"".join(actuators)}</actuator>'
@@ -333,7 +333,7 @@ def payload_shape(attachments: Sequence[Vec], radius: float) -> tuple[str, str]:
     (a plate) exactly: the prism of their hull `radius` thick on either side, with a capsule
     along each edge of the hull for its rim; points spanning space: the hull of each point
     moved `radius` along 26 directions (the cube's faces, edges and corners), which reaches at
-    least 0.89 `radius` beyond the hull."""
+    least 0.88 `radius` beyond the hull in every direction."""
     points = np.array([(0.0, 0.0, 0.0), *attachments], dtype=float)
     spread = points - points.mean(axis=0)
     _, sizes, axes = np.linalg.svd(spread)
