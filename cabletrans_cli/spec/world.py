@@ -43,7 +43,9 @@ class Payload(Model):
     mass: Mass  # kg
     position: Position3 = ZERO  # m, at the start (on the ground or hanging from the start formation)
     velocity: Velocity3 = ZERO  # m/s
-    radius: Number(1e-3, 1.0, above=0.0) = 0.02  # m, the sphere it is for contact (physics: hybrid)
+    # m, how far its contact shape reaches (physics: hybrid): a point mass's sphere; a rigid
+    # payload's, beyond the hull of its centre and attachment points (a plate's half thickness)
+    radius: Number(1e-3, 1.0, above=0.0) = 0.02
     # point: a point mass; rigid: a rigid body, its cables attached at the robots' `attachment`
     type: Annotated[Literal["point", "rigid"], choice("point", "rigid")] = "point"
     inertia: Optional[Triple(1e-12, 100.0, above=0.0)] = None  # kg m^2, principal, body x y z (rigid: required)
