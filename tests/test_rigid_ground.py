@@ -191,8 +191,8 @@ def test_while_the_plate_hovers_the_thrusts_carry_the_team_and_the_cables_its_we
         held.append(np.mean([c["tension"] * v.normalize(v.sub(s["position"], e))[2]
                              for c, s, e in zip(cables, states, ends)]))
     # at rest the motors carry the whole team, the cables the payload
-    assert sum(lifted) == pytest.approx((config.payload.mass + sum(r.model.mass for r in config.robots)) * G, rel=1e-3)
-    assert sum(held) == pytest.approx(config.payload.mass * G, rel=1e-3)
+    assert sum(lifted) == pytest.approx((config.payload.mass + sum(r.model.mass for r in config.robots)) * G, rel=1e-4)
+    assert sum(held) == pytest.approx(config.payload.mass * G, rel=1e-4)
 
 
 def test_no_cable_stretches_beyond_its_length_and_no_robots_collide(lift):
