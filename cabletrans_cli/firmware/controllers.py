@@ -10,8 +10,7 @@ import time
 
 from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.control.interface import ControlOutput, Measurement
-from cabletrans_cli.control.rigid import held_attitude
-from cabletrans_cli.control.trajectory import Reference
+from cabletrans_cli.control.trajectory import Reference, payload_attitude_at
 from cabletrans_cli.firmware import io
 from cabletrans_cli.firmware.native import ffi, lib
 from cabletrans_cli.firmware.params import parameters
@@ -52,7 +51,8 @@ class FirmwarePayloadController(_FirmwareController):
     def update(self, t: float, measurement: Measurement, reference: Reference) -> ControlOutput:
         self._pack(measurement, reference)
         if self.body is not None:
-            io.set_attitude_reference(self.input, *held_attitude(self.body, t))
+            io.set_attitude_reference(self.input, *payload_attitude_at(reference, self.body.held_attitude,
+                                                                       self.body.held_rate, t))
         start = time.perf_counter_ns()
         lib.ct_payload_update(self.params, self.state, self.input, self.output)
         elapsed_us = (time.perf_counter_ns() - start) / 1000.0

@@ -14,8 +14,7 @@ from typing import Sequence
 from cabletrans_cli.config import TeamConfig
 from cabletrans_cli.control.interface import OFF, Allocation, Command, ControlOutput, Measurement, TeamOutputs
 from cabletrans_cli.control.interface import ControllerKind as Kind
-from cabletrans_cli.control.rigid import held_attitude
-from cabletrans_cli.control.trajectory import Reference
+from cabletrans_cli.control.trajectory import Reference, payload_attitude_at
 from cabletrans_cli.firmware.native import allocation_status, ffi, lib
 from cabletrans_cli.firmware.params import parameters
 from cabletrans_cli.model import MotorForces
@@ -136,7 +135,6 @@ class FirmwareTeam:
         key = (tuple(references), tuple(self._running), t if turning else None)
         if key == self._last_commands[0]:
             return self._last_commands[1]
-        attitude = (*held_attitude(self.body, t)[0], *self.body.held_rate) if self.body is not None else _LEVEL
         refs: list[float] = []
         kinds = []
         for ref, kind in zip(references, self._running):
@@ -144,10 +142,17 @@ class FirmwareTeam:
                 refs += _NO_REFERENCE
                 kinds.append(lib.CT_TEAM_OFF)
             else:
-                refs.extend((*ref.position, *ref.velocity, *ref.acceleration, ref.yaw, *attitude))
+                refs.extend((*ref.position, *ref.velocity, *ref.acceleration, ref.yaw, *self._attitude(ref, t)))
                 kinds.append(_KINDS[kind])
         self._last_commands = key, (kinds, refs)
         return kinds, refs
+
+    def _attitude(self, reference: Reference, t: float) -> tuple[float, ...]:
+        """A rigid payload's reference attitude and body rate at t (a point mass's: unused)."""
+        if self.body is None:
+            return _LEVEL
+        attitude, rate = payload_attitude_at(reference, self.body.held_attitude, self.body.held_rate, t)
+        return (*attitude, *rate)
 
     def output(self, robot: int, kind: int, out: list[float]) -> ControlOutput:
         """Robot `robot`'s ControlOutput from the values of the team's output block."""

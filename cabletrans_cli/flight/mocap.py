@@ -26,8 +26,8 @@ from typing import Callable, NamedTuple
 
 import orjson
 
+from cabletrans_cli import vec3 as v
 from cabletrans_cli.config import TeamConfig
-from cabletrans_cli.control.track import turn
 from cabletrans_cli.errors import InputError
 from cabletrans_cli.firmware import app_channel
 
@@ -357,4 +357,4 @@ class Tracker:
             (t0, _, q0), (t1, _, q1) = self._history[0], self._history[-1]
         if t1 <= t0:
             return (math.nan, math.nan, math.nan)
-        return tuple(c / (t1 - t0) for c in turn(q0, q1))
+        return tuple(c / (t1 - t0) for c in v.quat_turn(q0, q1))

@@ -208,6 +208,7 @@ class Flight:
             controllers=controllers,
             lost=lost,
             supervisors=tuple(t.info for t in telemetry.latest),
+            payload_attitude=None if frame is None else frame.attitudes.get(tracker.payload_body),
         )
 
     # -- shutdown ------------------------------------------------------------------------------

@@ -11,7 +11,7 @@ import time
 from typing import Callable
 
 from cabletrans_cli.config import FlightSettings, RigidBody
-from cabletrans_cli.control.rigid import held_attitude
+from cabletrans_cli.control.trajectory import payload_attitude_at
 from cabletrans_cli.firmware import app_channel
 from cabletrans_cli.flight.links import Links
 from cabletrans_cli.flight.mocap import Tracker
@@ -82,14 +82,14 @@ class Supervisor:
         with self.lock:
             streamed = [(r, r.target) for r in self.robots if r.mode == "stream" and r.target is not None]
         t = now - self.recorder.t0
-        attitude = app_channel.attitude_reference(*held_attitude(self.body, t)) if self.body is not None else None
         for r, target in streamed:
             ref = target(t)
             r.cf.commander.send_full_state_setpoint(
                 list(ref.position), list(ref.velocity), list(ref.acceleration), _quat_of_yaw(ref.yaw), 0.0, 0.0, 0.0)
             r.sent["setpoints"] += 1
-            if attitude is not None:
-                r.cf.appchannel.send_packet(attitude)
+            if self.body is not None:
+                attitude = payload_attitude_at(ref, self.body.held_attitude, self.body.held_rate, t)
+                r.cf.appchannel.send_packet(app_channel.attitude_reference(*attitude))
                 r.sent["reference_packets"] += 1
 
     def _sample(self, now: float) -> None:
