@@ -8,7 +8,8 @@ Cases:
   * the seed example experiments/paper_hover_baseline.yaml as a user runs it (MCAP log at the
     spec's log rate), and the same with logging cut to 1 Hz to show the logging share;
   * teams of n = 2, 4, 8 robots built from the seed example, to show how the cost scales;
-  * rigid payloads: experiments/plate_hover_qp.yaml and the bar's baseline and QP.
+  * rigid payloads: experiments/plate_hover_qp.yaml and the bar's baseline and QP, with the
+    Python controllers and with the firmware's.
 
 Every run writes its MCAP log to a temporary folder: logging is part of what a user pays.
 The headline is the best of N repeats (least disturbed by other processes on the machine);
@@ -87,8 +88,14 @@ RIGID = ("plate_hover_qp.yaml", "bar_hover_baseline.yaml", "bar_hover_qp.yaml")
 
 
 def rigid_cases(duration: float) -> list[Case]:
-    return [Case(name.removesuffix(".yaml"), _with(load_spec(ROOT / "experiments" / name), duration=duration))
-            for name in RIGID]
+    """Each shipped rigid experiment with the Python controllers and with the firmware's."""
+    cases = []
+    for name in RIGID:
+        exp = _with(load_spec(ROOT / "experiments" / name), duration=duration)
+        controller = {**exp.model_dump(mode="json").get("controller", {}), "implementation": "firmware"}
+        cases += [Case(name.removesuffix(".yaml"), exp),
+                  Case(f"{name.removesuffix('.yaml')}, firmware", _with(exp, controller=controller))]
+    return cases
 
 
 def _with(exp, **changes):

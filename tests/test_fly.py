@@ -455,37 +455,36 @@ def test_a_silent_robot_fails_the_connection_naming_it(tmp_path):
     assert counts["cf1"]["setpoints"] == 0
 
 
-def test_fly_carries_a_rigid_plate_at_its_reference_attitude_with_the_firmware(tmp_path):
-    """The plate of plate_hover_qp.yaml on the SITL, its reference turned to a 20 deg yaw: its
-    pose reaches the robots on the app channel, its reference attitude with the setpoints."""
-    data = yaml.safe_load((ROOT / "experiments" / "plate_hover_qp.yaml").read_text())
-    data["ground"] = {"height": FLOOR}
-    data["controller"]["implementation"] = "firmware"
-    data["reference"]["payload_attitude"] = [0, 0, 20]  # level: the robots land at one height
+def test_fly_lifts_a_rigid_plate_from_the_floor_to_its_attitude_and_sets_it_down(tmp_path):
+    """plate_lift_qp.yaml on the hybrid SITL: the plate's pose reaches the robots on the app
+    channel, its reference attitude with the setpoints, blended from how it lay."""
+    data = yaml.safe_load((ROOT / "experiments" / "plate_lift_qp.yaml").read_text())
     spec = tmp_path / "plate.yaml"
     spec.write_text(yaml.safe_dump(data))
     names = [r["name"] for r in data["robots"]]
     with sitl(spec, tmp_path, robots=3) as server:
         for i, robot in enumerate(data["robots"]):
             robot["uri"] = f"udp://127.0.0.1:{server.base + i}"
-        data["duration"] = 4.0
-        data["flight"] = {"mocap": {"type": "sitl"}, "takeoff": {"duration": 1.5}, "taut": {"hold": 0.5},
-                          "transition": 1.5, "hold": 0.5, "land": {"height": 0.0, "speed": 0.5}}
+        data["flight"]["mocap"] = {"type": "sitl"}
         fly = tmp_path / "fly.yaml"
         fly.write_text(yaml.safe_dump(data))
         flight = Fly(fly, tmp_path)
-        code = flight.finish(timeout=90)
+        code = flight.finish(timeout=120)
     assert code == 0, flight.output
     assert "completed: the team flew the reference and landed" in flight.output
     log = read_log(flight.log_path)
-    t1 = phase_times(log)["switch_back"]
-    held = [m for t, m in log.messages("/payload/state") if t1 - 0.5 <= t / 1e9 < t1]
-    assert len(held) > 10
+    phases = phase_times(log)
+    states = [(t / 1e9, m) for t, m in log.messages("/payload/state")]
+    before = [m["position"][2] for t, m in states if t < phases["switch"]]
+    assert before and max(before) < 0.006  # on the floor until the payload controller lifts it
+    t1 = phases["switch_back"]
+    held = [m for t, m in states if t1 - 1.0 <= t < t1]
+    assert len(held) > 40  # the log's 50 Hz
     for m in held:
-        assert math.dist(m["position"], (0.0, 0.0, 0.0)) < 0.02
+        assert math.dist(m["position"], (0.0, 0.0, 0.5)) < 0.02
         x, y, z, w = (m["orientation"][k] for k in "xyzw") if isinstance(m["orientation"], dict) else m["orientation"]
-        assert math.degrees(2.0 * math.atan2(z, w)) == pytest.approx(20.0, abs=1.0)  # the yaw asked for
-        assert math.degrees(2.0 * math.asin(min(1.0, math.hypot(x, y)))) < 1.0  # and level
+        assert math.degrees(2.0 * math.atan2(x, w)) == pytest.approx(10.0, abs=3.0)  # the roll asked for
+    assert states[-1][1]["position"][2] < 0.01  # set down again
     counts = read_log(server.log_path).messages("/summary")[-1][1]["robots"]
     sent = log.messages("/summary")[-1][1]["robots"]
     for robot in names:

@@ -10,6 +10,7 @@ import pytest
 import yaml
 
 from cabletrans_cli import vec3 as v
+from cabletrans_cli.config import Implementation
 from cabletrans_cli.control.trajectory import Hover
 from cabletrans_cli.errors import InputError
 from cabletrans_cli.inputs import Target, load_config
@@ -123,15 +124,6 @@ def test_the_lift_blends_the_attitude_from_where_the_payload_lies_onto_the_refer
     assert end.attitude == pytest.approx(held) and end.body_rate == pytest.approx(v.ZERO, abs=1e-12)
     assert reference(9.5).payload_attitude.attitude == pytest.approx(held)  # the hold
     assert reference(3.0 + T / 2).position[2] == pytest.approx((0.005 + 0.5) / 2)  # the position alike
-
-
-def test_a_rigid_lift_runs_in_sim_only_with_the_python_controllers():
-    assert load_config(LIFT, Target.sim).starts_on_ground
-    load_config(LIFT, Target.validate)
-    for target, expected in ((Target.sitl, "`cabletrans sitl` does not carry a rigid payload yet"),
-                             (Target.fly, "`cabletrans fly` does not carry a rigid payload yet")):
-        with pytest.raises(InputError, match=expected):
-            load_config(LIFT, target)
 
 
 # -- the flight ------------------------------------------------------------------------------
@@ -256,3 +248,24 @@ def test_the_contact_shape_follows_the_points_it_is_made_of(attachments, geoms):
         gap = min(mujoco.mj_geomDistance(model, data, wall, g, 2.0, None) for g in range(6, model.ngeom))
         # along each axis: the farthest point and the radius beyond it (MuJoCo keeps meshes in float32)
         assert 1.0 - gap == pytest.approx(max(points @ u) + 0.005, abs=1e-7)
+
+
+def test_the_firmware_lifts_the_plate_as_the_python_controllers_do(lift, tmp_path):
+    """The same flight with the C controllers: through the floor contact and the cables going
+    taut they stay within float32's rounding of each other (measured: 1e-7 m, 1e-5 deg at the
+    hover's end; the bounds are tests/test_firmware_rigid.py's)."""
+    _, python, log = lift
+    config = load_config(LIFT, Target.sim, implementation=Implementation.firmware)
+    firmware = simulate(config, tmp_path / "firmware.mcap")
+    assert firmware.status is Outcome.completed and firmware.qp_failures == 0 and not firmware.collisions
+    fw_log = read_log(tmp_path / "firmware.mcap")
+
+    def at_switch_back(run_log):
+        t1 = phase_times(run_log)["switch_back"]
+        return [m for t, m in samples(run_log, "/payload/state") if t <= t1][-1]
+
+    a, b = at_switch_back(log), at_switch_back(fw_log)
+    assert math.dist(a["position"], b["position"]) < 1e-5
+    qa = [a["orientation"][k] for k in "xyzw"] if isinstance(a["orientation"], dict) else a["orientation"]
+    qb = [b["orientation"][k] for k in "xyzw"] if isinstance(b["orientation"], dict) else b["orientation"]
+    assert math.degrees(2.0 * math.acos(min(1.0, abs(sum(x * y for x, y in zip(qa, qb)))))) < 1e-3
