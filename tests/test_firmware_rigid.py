@@ -77,11 +77,12 @@ class RigidProblem:
         self.n = n
         wrench = Wrench(attachments_of(kind, n, rng))
         R = np.array(v.quat_to_matrix(rotation(rng))).reshape(3, 3)
-        self.arms = [R @ d for d in wrench.arms]
-        self.arm_inverse = R @ wrench.inverse @ R.T
-        self.kept = np.linalg.eigh(R @ wrench.range @ R.T)[1][:, -round(np.trace(wrench.range)):]
+        inverse, reach = np.reshape(wrench.inverse, (3, 3)), np.reshape(wrench.range, (3, 3))
+        self.arms = [R @ np.array(d) for d in wrench.arms]
+        self.arm_inverse = R @ inverse @ R.T
+        self.kept = np.linalg.eigh(R @ reach @ R.T)[1][:, -round(np.trace(reach)):]
         self.force = np.array([0.0, 0.0, 0.3]) + rng.normal(scale=0.05, size=3)
-        self.moment = R @ wrench.range @ R.T @ rng.normal(scale=0.01, size=3)  # world, about the centroid
+        self.moment = R @ reach @ R.T @ rng.normal(scale=0.01, size=3)  # world, about the centroid
         # a feasible point: the minimum-norm one moved along the equality's null space
         A, b = self.equality()
         x0 = np.linalg.lstsq(A, b, rcond=None)[0]

@@ -33,32 +33,36 @@ class Wrench:
     def __init__(self, attachments: Sequence[Vec]):
         self.attachments = [tuple(float(c) for c in r) for r in attachments]
         r = np.array(self.attachments, dtype=float)
-        self.centroid = r.mean(axis=0)
-        self.arms = r - self.centroid
-        J = sum(np.dot(d, d) * np.eye(3) - np.outer(d, d) for d in self.arms)
+        centroid = r.mean(axis=0)
+        arms = r - centroid
+        J = sum(np.dot(d, d) * np.eye(3) - np.outer(d, d) for d in arms)
         lam, V = np.linalg.eigh(J)
         kept = lam > self.RANK_FLOOR * max(lam.max(), 0.0)
-        self.inverse = (V[:, kept] / lam[kept]) @ V[:, kept].T  # J^+
-        self.range = V[:, kept] @ V[:, kept].T  # J J^+: the moments about c the cables can exert
+        # as tuples: each tick's few 3-vector products are faster in plain Python than in numpy
+        self.centroid = tuple(centroid.tolist())
+        self.arms = [tuple(d.tolist()) for d in arms]
+        self.inverse = tuple(((V[:, kept] / lam[kept]) @ V[:, kept].T).ravel().tolist())  # J^+, row-major
+        self.range = tuple((V[:, kept] @ V[:, kept].T).ravel().tolist())  # J J^+: the moments about c the cables can exert
 
-    def _about_centroid(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    def _about_centroid(self, force: Vec, moment: Vec, attitude: Quat):
         """(R0, R0^T F_d, M_d - c x R0^T F_d)."""
-        R = np.array(v.quat_to_matrix(attitude)).reshape(3, 3)
-        body_force = R.T @ np.asarray(force, dtype=float)
-        return R, body_force, np.asarray(moment, dtype=float) - np.cross(self.centroid, body_force)
+        R = v.quat_to_matrix(attitude)
+        body_force = v.mat_t_vec(R, force)
+        return R, body_force, v.sub(moment, v.cross(self.centroid, body_force))
 
     def target(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
         """(R0, the force and the moment the cables can exert closest to (F_d, M_d): world force,
         body moment about the payload's centre)."""
         R, body_force, about = self._about_centroid(force, moment, attitude)
-        return R, np.asarray(force, dtype=float), self.range @ about + np.cross(self.centroid, body_force)
+        reachable = v.add(v.mat_vec(self.range, about), v.cross(self.centroid, body_force))
+        return np.array(R).reshape(3, 3), np.asarray(force, dtype=float), np.array(reachable)
 
     def min_norm(self, force: Vec, moment: Vec, attitude: Quat) -> tuple[Vec, ...]:
         """Seed Eq. (4), the minimum-norm solution: mu_i = R0 (R0^T F_d / n + (J^+ M_c) x d_i)."""
         R, body_force, about = self._about_centroid(force, moment, attitude)
-        z = self.inverse @ about
-        share = body_force / len(self.attachments)
-        return tuple(tuple((R @ (share + np.cross(z, d))).tolist()) for d in self.arms)
+        z = v.mat_vec(self.inverse, about)
+        share = v.scale(1.0 / len(self.attachments), body_force)
+        return tuple(v.mat_vec(R, v.add(share, v.cross(z, d))) for d in self.arms)
 
 
 def hat(r: Sequence[float]) -> np.ndarray:
