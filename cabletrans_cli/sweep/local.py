@@ -1,0 +1,120 @@
+"""The local executor: long-lived worker processes, one run at a time each.
+
+Each worker imports the simulator once and then runs task after task, so a run costs what its
+simulation and its metrics cost. A worker that outlives its run's time limit (stuck where the
+run's own limit cannot look, e.g. in C) is killed and replaced, as is one that dies; its run is
+recorded as timed out or crashed and the sweep goes on. The workers sit in their own process
+group: Ctrl-C reaches only the sweep, which stops them and keeps every finished result.
+"""
+
+from __future__ import annotations
+
+import multiprocessing
+import os
+import time
+from multiprocessing.connection import wait
+from typing import Callable, Iterable
+
+from cabletrans_cli.sweep.execute import CRASHED, TIMEOUT, Task, failed_row
+
+GRACE = 5.0  # s past a run's own time limit before its worker is killed
+
+
+def _worker(conn) -> None:
+    if hasattr(os, "setpgid"):
+        os.setpgid(0, 0)  # out of the terminal's process group: Ctrl-C is the sweep's to handle
+    from cabletrans_cli.sweep.execute import execute
+
+    while True:
+        try:
+            task = conn.recv()
+        except (EOFError, OSError):
+            return  # the sweep is gone
+        if task is None:
+            return
+        conn.send(execute(task))
+
+
+class _Worker:
+    def __init__(self, context):
+        self.conn, child = context.Pipe()
+        self.process = context.Process(target=_worker, args=(child,), daemon=True)
+        self.process.start()
+        child.close()
+        self.task: Task | None = None
+        self.deadline = 0.0
+
+    def give(self, task: Task) -> None:
+        self.task = task
+        self.deadline = time.monotonic() + task.time_limit + GRACE
+        self.conn.send(task)
+
+    def stop(self, kill: bool = False) -> None:
+        if kill:
+            self.process.kill()
+        else:
+            try:
+                self.conn.send(None)
+            except OSError:
+                pass
+        self.process.join(1.0 if not kill else 5.0)
+        if self.process.is_alive():
+            self.process.kill()
+            self.process.join(5.0)
+        self.conn.close()
+
+
+class LocalExecutor:
+    """Runs tasks on `workers` processes (default: every core)."""
+
+    def __init__(self, workers: int | None = None):
+        self.workers = max(1, workers or os.cpu_count() or 1)
+        self.name = f"{self.workers} local worker{'s' if self.workers != 1 else ''}"
+
+    def run(self, tasks: Iterable[Task], on_result: Callable[[dict], None]) -> None:
+        """Every task's row to on_result as it finishes; a KeyboardInterrupt stops the workers
+        (their runs unfinished) and is raised again."""
+        pending = list(tasks)
+        pending.reverse()  # pop() from the end: the first task first
+        if not pending:
+            return
+        # spawn: a fresh interpreter per worker, whatever threads the sweep's process runs
+        context = multiprocessing.get_context("spawn")
+        pool = [_Worker(context) for _ in range(min(self.workers, len(pending)))]
+        try:
+            for worker in pool:
+                worker.give(pending.pop())
+                if not pending:
+                    break
+            while any(w.task is not None for w in pool):
+                busy = [w for w in pool if w.task is not None]
+                timeout = max(0.0, min(w.deadline for w in busy) - time.monotonic())
+                ready = wait([w.conn for w in busy], timeout=timeout)
+                now = time.monotonic()
+                for k, worker in enumerate(pool):
+                    if worker.task is None:
+                        continue
+                    row = None
+                    if worker.conn in ready:
+                        try:
+                            row = worker.conn.recv()
+                        except (EOFError, OSError):
+                            code = worker.process.exitcode
+                            row = failed_row(worker.task, CRASHED, f"the worker process died (exit code {code})")
+                    elif now >= worker.deadline:
+                        row = failed_row(worker.task, TIMEOUT,
+                                         f"time limit of {worker.task.time_limit:g} s reached; the worker was killed")
+                    if row is None:
+                        continue
+                    if row["status"] in (CRASHED,) or (row["status"] == TIMEOUT and worker.conn not in ready):
+                        worker.stop(kill=True)
+                        worker = pool[k] = _Worker(context)
+                    else:
+                        worker.task = None
+                    worker.task = None
+                    on_result(row)
+                    if pending:
+                        worker.give(pending.pop())
+        finally:
+            for worker in pool:
+                worker.stop(kill=worker.task is not None)

@@ -1,0 +1,81 @@
+"""A sweep's run: the plan's runs the folder has no result for, on an executor, each result
+in the folder as it finishes; then the table and the report."""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Callable
+
+import pandas as pd
+
+from cabletrans_cli.sweep.execute import Task
+from cabletrans_cli.sweep.plan import Plan
+from cabletrans_cli.sweep.store import Resume, Store
+
+
+@dataclass
+class SweepResult:
+    folder: Path
+    plan: Plan
+    resume: Resume
+    ran: int  # runs finished by this call
+    interrupted: bool  # Ctrl-C stopped it; every finished run is in the folder
+    table: pd.DataFrame
+    report: Path | None
+
+    @property
+    def missing(self) -> int:
+        """Runs of the plan without a result (an interrupted sweep's)."""
+        return len(self.plan.runs) - len(self.table)
+
+
+def tasks(plan: Plan, store: Store, todo: list) -> list[Task]:
+    sweep = plan.sweep
+    return [
+        Task(run.key, run.spec_yaml, str(plan.base_path.parent), str(store.log_path(run.key)),
+             sweep.logs, run.settle, sweep.tracked_below, sweep.time_limit)
+        for run in todo
+    ]
+
+
+def run_plan(
+    plan: Plan,
+    folder: str | Path,
+    executor,
+    progress: Callable[[int, int], None] | None = None,
+    retry: bool = False,
+    report: bool = True,
+) -> SweepResult:
+    """Run what is missing; progress(finished, total) after each run (and once at the start)."""
+    store = Store(folder)
+    resume = store.open(plan, retry)
+    todo = [run for run in plan.runs if run.key not in resume.done]
+    by_key = {run.key: run for run in plan.runs}
+    finished = len(plan.runs) - len(todo)
+    ran = 0
+    if progress is not None:
+        progress(finished, len(plan.runs))
+
+    def on_result(row: dict) -> None:
+        nonlocal finished, ran
+        run = by_key[row["key"]]
+        store.append({"key": run.key, **run.params, **{k: v for k, v in row.items() if k != "key"},
+                      "spec": str(store.spec_path(run.key))})
+        finished += 1
+        ran += 1
+        if progress is not None:
+            progress(finished, len(plan.runs))
+
+    interrupted = False
+    try:
+        executor.run(tasks(plan, store, todo), on_result)
+    except KeyboardInterrupt:
+        interrupted = True
+    table = store.write_table()
+    html = None
+    if report and len(table):
+        from cabletrans_cli.sweep.report import write_sweep_report
+
+        html = write_sweep_report(store)
+    return SweepResult(Path(folder), plan, resume, ran, interrupted, table, html)
