@@ -64,12 +64,16 @@ def _guard(func):
 
 
 @app.command()
-def validate(spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML).")]):
-    """Check an experiment spec and print what it describes."""
+def validate(spec: Annotated[Path, typer.Argument(help="Experiment spec or sweep file (YAML).")]):
+    """Check an experiment spec (or a sweep file and every run it makes) and print what it describes."""
 
     def run():
         from cabletrans_cli.inputs import Target, load_config
+        from cabletrans_cli.sweep import is_sweep_file
 
+        if is_sweep_file(spec):
+            _validate_sweep(spec)
+            return
         config = load_config(spec, Target.validate)
         payload = "no payload" if config.payload is None else (
             f"{'rigid ' if config.has_rigid_payload else ''}payload {config.payload.mass * 1000:g} g")
@@ -81,6 +85,25 @@ def validate(spec: Annotated[Path, typer.Argument(help="Experiment spec (YAML)."
         )
 
     _guard(run)
+
+
+def _validate_sweep(path: Path) -> None:
+    from cabletrans_cli.sweep import make_plan
+
+    plan = make_plan(path)
+    axes = ", ".join(f"{a} ({len(v)})" for a, v in plan.axes.items()) or "no grid"
+    if plan.sampled:
+        axes += f", {plan.sweep.samples.count} samples of {', '.join(plan.sampled)}"
+    if plan.sweep.seeds is not None:
+        axes += f", {len(plan.sweep.seeds)} noise seeds"
+    out.print(
+        f"[green]ok[/] {escape(str(path))}: sweep '{escape(plan.name)}' of {len(plan.runs)} runs over {escape(axes)}; "
+        f"{escape(' and '.join(dict.fromkeys(str(r.params['implementation']) for r in plan.runs)))} with "
+        f"{escape(' and '.join(dict.fromkeys(AllocationMethod(r.params['allocation']).label for r in plan.runs)))}, "
+        f"base spec {escape(str(plan.base_path))}",
+        highlight=False,
+        soft_wrap=True,
+    )
 
 
 @app.command()
@@ -175,7 +198,7 @@ def _compare(spec: Path, out_path: Path | None, duration: float | None, implemen
 
 @app.command()
 def report(
-    logs: Annotated[list[Path], typer.Argument(help="MCAP logs; several are compared side by side.")],
+    logs: Annotated[list[Path], typer.Argument(help="MCAP logs; several are compared side by side. Or one sweep's folder.")],
     out_dir: Annotated[
         Optional[Path],
         typer.Option(
@@ -189,15 +212,145 @@ def report(
         typer.Option("--settle", help="Settling time (s): the 'settled' metrics use the samples from here on.", min=0.0),
     ] = 5.0,
 ):
-    """Metrics, comparison table, figures and an HTML page from one or more run logs."""
+    """Metrics, comparison table, figures and an HTML page from one or more run logs, or a sweep's report from its folder."""
 
     def run():
         from cabletrans_cli.report import analyse, write_report
+        from cabletrans_cli.sweep import is_sweep_folder
 
+        if len(logs) == 1 and is_sweep_folder(logs[0]):
+            from cabletrans_cli.sweep.report import write_sweep_report
+            from cabletrans_cli.sweep.store import Store
+
+            store = Store(logs[0])
+            html = write_sweep_report(store, out_dir)
+            _print_sweep_summary(store.table())
+            out.print(f"report   {html}", highlight=False, soft_wrap=True, markup=False)
+            return
+        if any(Path(p).is_dir() for p in logs):
+            folder = next(p for p in logs if Path(p).is_dir())
+            raise InputError(f"{folder}: a folder is read as a sweep's, alone, and this one has no sweep.json.")
         analysis = analyse(logs, settle)
         _print_report(write_report(analysis, out_dir or default_report_dir(analysis.runs[0].name)))
 
     _guard(run)
+
+
+@app.command()
+def sweep(
+    sweep_file: Annotated[Path, typer.Argument(help="Sweep file (YAML, docs/sweep.md).")],
+    out_dir: Annotated[
+        Optional[Path],
+        typer.Option("--out", help="The sweep's folder \\[default: sweeps/NAME/]; running the sweep again there resumes it."),
+    ] = None,
+    workers: Annotated[
+        Optional[int], typer.Option("--workers", help="Local worker processes \\[default: one per core].", min=1)
+    ] = None,
+    cluster: Annotated[
+        Optional[str],
+        typer.Option("--cluster", help="Run on a Dask distributed scheduler, e.g. tcp://HOST:8786 (pip install 'cabletrans[cluster]')."),
+    ] = None,
+    retry: Annotated[
+        bool, typer.Option("--retry", help="Run again the runs that raised, timed out or crashed before.")
+    ] = False,
+):
+    """Run a parameter study or Monte Carlo: every run of the sweep file, on all local cores or a Dask cluster.
+
+    The folder gets runs.parquet and runs.csv (every run's parameters, status and the report's metrics), the runs' specs and logs, and report.html (where runs fail). A run that raises or outlives the time limit is recorded and the sweep goes on; Ctrl-C stops it (exit 130) with every finished run kept, and running it again runs only what is missing. Exit codes: 0 every run has its result, 1 some run raised, timed out or crashed, 2 bad input, 130 Ctrl-C.
+    """
+
+    def run():
+        from cabletrans_cli.sweep import folder_for, make_plan, run_plan
+        from cabletrans_cli.sweep.store import Store
+
+        if cluster is not None and workers is not None:
+            raise InputError("--workers is for the local executor; a Dask cluster has its own workers (leave out one of them).")
+        plan = make_plan(sweep_file)
+        folder = out_dir or folder_for(plan)
+        if cluster is not None:
+            from cabletrans_cli.sweep.cluster import DaskExecutor
+
+            executor = DaskExecutor(cluster)
+        else:
+            from cabletrans_cli.sweep.local import LocalExecutor
+
+            executor = LocalExecutor(workers)
+        bar = _sweep_progress()
+        try:
+            result = run_plan(plan, folder, executor, progress=bar.update, retry=retry)
+        finally:
+            bar.stop()
+        r = result.resume
+        if r.base_changed:
+            err.print(f"[yellow]warning:[/] the base spec {escape(str(plan.base_path))} changed since this folder's last "
+                      f"sweep; its runs are new runs" + (f" and {r.set_aside} earlier results are set aside "
+                      "(kept in runs.jsonl, left out of the table)" if r.set_aside else ""),
+                      highlight=False, soft_wrap=True)
+        elif r.set_aside:
+            err.print(f"[yellow]note:[/] {r.set_aside} earlier results of {escape(str(folder))} are no run of this sweep "
+                      "file; set aside (kept in runs.jsonl, left out of the table)", highlight=False, soft_wrap=True)
+        out.print(
+            f"sweep '{escape(plan.name)}': {len(plan.runs)} runs, {len(r.done)} already done, {result.ran} run now "
+            f"on {escape(executor.name)}" + (f", [red]{result.missing} missing (interrupted)[/]" if result.missing else ""),
+            highlight=False, soft_wrap=True,
+        )
+        _print_sweep_summary(result.table)
+        store = Store(folder)
+        out.print(f"table    {store.path('runs.parquet')}, {store.path('runs.csv')}", highlight=False, soft_wrap=True, markup=False)
+        if result.report is not None:
+            out.print(f"report   {result.report}", highlight=False, soft_wrap=True, markup=False)
+        if result.interrupted:
+            raise typer.Exit(Outcome.interrupted.exit_code)
+        failed = result.table["status"].isin(["error", "timeout", "crashed"]).any() if len(result.table) else False
+        raise typer.Exit(1 if failed else 0)
+
+    _guard(run)
+
+
+class _sweep_progress:
+    """The sweep's bar: runs done of all, runs per minute, time left."""
+
+    def __init__(self):
+        from rich.progress import MofNCompleteColumn, ProgressColumn
+        from rich.text import Text
+
+        class Rate(ProgressColumn):
+            def render(self, task):
+                speed = task.finished_speed or task.speed
+                return Text(f"{speed * 60:.0f} runs/min" if speed else "-- runs/min")
+
+        self.bar = Progress(TextColumn("sweep"), BarColumn(), MofNCompleteColumn(), Rate(), TimeRemainingColumn(),
+                            console=err, transient=True)
+        self.task = None
+        self.started = 0
+
+    def update(self, done: int, total: int) -> None:
+        if self.task is None:
+            self.bar.start()
+            # the runs done before this call are not this call's rate
+            self.task = self.bar.add_task("sweep", total=total - done)
+            self.started = done
+            return
+        self.bar.update(self.task, completed=done - self.started)
+
+    def stop(self) -> None:
+        self.bar.stop()
+
+
+def _print_sweep_summary(table) -> None:
+    from cabletrans_cli.sweep.report import summary
+
+    s = summary(table)
+    if s.empty:
+        out.print("no run has a result yet", highlight=False)
+        return
+    t = Table(box=None, pad_edge=False)
+    t.add_column("", no_wrap=True)
+    for column in s.columns:
+        t.add_column(column, justify="right")
+    for group, row in s.iterrows():
+        t.add_row(group, *(f"{v:.0%}" if c == "rate" else str(int(v)) for c, v in row.items()))
+    out.print(t)
 
 
 def file_stem(name: str) -> str:

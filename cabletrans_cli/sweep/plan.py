@@ -9,6 +9,7 @@ the checks of `sim` refuse (naming the run's parameters).
 from __future__ import annotations
 
 import copy
+import os
 import hashlib
 import itertools
 from dataclasses import dataclass, field
@@ -93,7 +94,7 @@ def make_plan(sweep_path: str | Path) -> Plan:
     sweep_path = Path(sweep_path)
     sweep = load_sweep(sweep_path)
     source = str(sweep_path)
-    base_path = (sweep_path.parent / sweep.base) if not Path(sweep.base).is_absolute() else Path(sweep.base)
+    base_path = Path(os.path.normpath(sweep_path.parent / sweep.base))  # an absolute base stays as it is
     load_spec(base_path)  # the base spec's own problems, in the spec's words
     base_data = yaml.load(read_text(base_path, "spec file"), Loader=Loader)  # noqa: S506
     base_hash = hashlib.sha256(load_spec(base_path).to_yaml().encode()).hexdigest()

@@ -65,14 +65,14 @@ def summary(table: pd.DataFrame) -> pd.DataFrame:
             "runs": len(runs),
             "success": int(runs["success"].fillna(False).astype(bool).sum()),
             "collided": int(runs["collided"].fillna(False).astype(bool).sum()),
-            "not tracked": int((r & ~runs["tracked"].fillna(False).astype(bool)).sum()),
+            "untracked": int((r & ~runs["tracked"].fillna(False).astype(bool)).sum()),
             "QP failed": int(runs["qp_failed"].fillna(False).astype(bool).sum()),
-            "not completed": int((r & (runs["status"] != "completed")).sum()),
+            "stopped": int((r & (runs["status"] != "completed")).sum()),
             "errors": int((~r).sum()),
             "group": group,
         })
     out = pd.DataFrame(rows).set_index("group")
-    out.insert(2, "success rate", out["success"] / out["runs"])
+    out.insert(2, "rate", out["success"] / out["runs"])
     return out
 
 
@@ -88,8 +88,9 @@ def _heat(ax, rates: np.ndarray, counts: np.ndarray, xs: list, ys: list, xlabel:
     image = ax.imshow(np.ma.masked_invalid(rates), origin="lower", vmin=0.0, vmax=1.0, cmap=cmap, aspect="auto")
     for (i, j), n in np.ndenumerate(counts):
         if n:
+            r, g, b, _ = image.cmap(image.norm(rates[i, j]))
             ax.text(j, i, f"{rates[i, j]:.0%}\n({n})", ha="center", va="center", fontsize=7,
-                    color="black" if 0.25 < rates[i, j] < 0.85 else "white")
+                    color="black" if 0.299 * r + 0.587 * g + 0.114 * b > 0.5 else "white")
     ax.set_xticks(range(len(xs)), [f"{x:g}" if isinstance(x, float) else str(x) for x in xs], fontsize=7, rotation=30)
     ax.set_yticks(range(len(ys)), [f"{y:g}" if isinstance(y, float) else str(y) for y in ys], fontsize=7)
     ax.set_xlabel(xlabel, fontsize=8)
@@ -257,7 +258,7 @@ def _summary_html(table: pd.DataFrame, meta: dict) -> str:
         head = "".join(f"<th>{escape(c)}</th>" for c in ["", *s.columns])
         rows = "".join(
             "<tr><td>" + escape(g) + "</td>" + "".join(
-                f'<td class="num">{v:.0%}</td>' if c == "success rate" else f'<td class="num">{int(v)}</td>'
+                f'<td class="num">{v:.0%}</td>' if c == "rate" else f'<td class="num">{int(v)}</td>'
                 for c, v in r.items()) + "</tr>"
             for g, r in s.iterrows())
         lines.append(f"<table><tr>{head}</tr>{rows}</table>")
