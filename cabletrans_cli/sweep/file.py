@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import math
 import os
+import re
 from pathlib import Path
 from typing import Annotated, Any, Literal, Optional, Union
 
@@ -177,7 +178,10 @@ def parse_sweep(text: str, source: str = "<sweep>") -> SweepFile:
     try:
         return SweepFile.model_validate(data)
     except ValidationError as exc:
-        raise InputError(one_line(format_error(source, exc.errors()[0]))) from None
+        message = format_error(source, exc.errors()[0])
+        # a field path as a key reads as itself: grid['payload.mass'] -> grid payload.mass
+        message = re.sub(r"\b(grid|set|fields)\['([^']*)'\]", r"\1 \2", message)
+        raise InputError(one_line(message)) from None
 
 
 def read_text(path: str | os.PathLike, what: str) -> str:

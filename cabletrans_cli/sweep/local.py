@@ -106,11 +106,9 @@ class LocalExecutor:
                                          f"time limit of {worker.task.time_limit:g} s reached; the worker was killed")
                     if row is None:
                         continue
-                    if row["status"] in (CRASHED,) or (row["status"] == TIMEOUT and worker.conn not in ready):
+                    if worker.conn not in ready or row["status"] == CRASHED:  # killed or dead: a fresh one
                         worker.stop(kill=True)
                         worker = pool[k] = _Worker(context)
-                    else:
-                        worker.task = None
                     worker.task = None
                     on_result(row)
                     if pending:

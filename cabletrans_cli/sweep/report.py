@@ -26,14 +26,12 @@ from matplotlib.figure import Figure
 
 from cabletrans_cli import __version__
 from cabletrans_cli.report.metrics import BY_KEY
-from cabletrans_cli.sweep.plan import SEED_COLUMN
 from cabletrans_cli.sweep.store import Store
 
 SAMPLE_BINS = 5
 DISTRIBUTION_METRICS = ("error_rms_settled_cm", "min_distance_m", "load_share_max_pct", "cable_angle_settled_deg",
                         "collision_time_s", "qp_failures")
 WORST = 15
-PAIR_COLUMNS = ("implementation", "allocation")
 
 
 def group_label(row) -> str:
@@ -138,9 +136,9 @@ def contrast(table: pd.DataFrame) -> pd.DataFrame | None:
     if not {"min_norm", "qp"} <= set(table["allocation"]):
         return None
     keys = [c for c in params if c != "allocation"]
-    a = table[table["allocation"] == "min_norm"].set_index(keys)
-    b = table[table["allocation"] == "qp"].set_index(keys)
-    both = a.join(b, lsuffix="_mn", rsuffix="_qp", how="inner").reset_index()
+    a = table[table["allocation"] == "min_norm"]
+    b = table[table["allocation"] == "qp"]
+    both = a.merge(b, on=keys, suffixes=("_mn", "_qp"))
     if both.empty:
         return None
     both["contrast"] = both["collided_mn"].fillna(False).astype(bool) & ~both["collided_qp"].fillna(True).astype(bool)
