@@ -4,6 +4,7 @@ interruption, a run that raises or outlives its time limit, and the command line
 from __future__ import annotations
 
 import json
+import math
 import os
 import signal
 import subprocess
@@ -212,3 +213,18 @@ def test_validate_prints_what_a_sweep_file_runs(tmp_path):
     result = cabletrans("validate", write_sweep(tmp_path), cwd=tmp_path)
     assert result.returncode == 0, result.stderr
     assert "sweep 'grid' of 8 runs over payload.mass (2), robots[*].cable.length (2); firmware with min-norm and qp" in result.stdout
+
+
+def test_the_qp_holds_the_pair_where_the_safety_angle_puts_it(tmp_path):
+    # Two robots held apart by the automatic hyperplane alone lean in from 35 deg until each
+    # cable is the safety angle alpha from vertical: they settle 2 l sin(alpha) apart. This is
+    # what the seed study's figure rests on (docs/sweep.md).
+    path = write_sweep(tmp_path, allocations=["qp"], settle=3.0,
+                       set={"duration": 4.0, "robots[*].hyperplanes": [], "controller.qp.hyperplanes": "auto"},
+                       grid={"robots[*].cable.length": [0.5, 1.0], "controller.qp.safety_angle": [20.0]})
+    table = run_plan(make_plan(path), tmp_path / "out", LocalExecutor(2), report=False).table
+    for _, row in table.iterrows():
+        length, alpha = row["robots[*].cable.length"], math.radians(row["controller.qp.safety_angle"])
+        assert row["min_distance_settled_m"] == pytest.approx(2 * length * math.sin(alpha), rel=0.01)
+        assert row["cable_angle_settled_deg"] == pytest.approx(20.0, abs=0.2)
+        assert row["success"]

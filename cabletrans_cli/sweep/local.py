@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import multiprocessing
 import os
+import sys
 import time
 from multiprocessing.connection import wait
 from typing import Callable, Iterable
@@ -20,9 +21,11 @@ from cabletrans_cli.sweep.execute import CRASHED, TIMEOUT, Task, failed_row
 GRACE = 5.0  # s past a run's own time limit before its worker is killed
 
 
-def _worker(conn) -> None:
+def _worker(conn, inherited) -> None:
     if hasattr(os, "setpgid"):
         os.setpgid(0, 0)  # out of the terminal's process group: Ctrl-C is the sweep's to handle
+    for other in inherited:  # the sweep's ends of the other workers' pipes, copied by fork
+        other.close()
     from cabletrans_cli.sweep.execute import execute
 
     while True:
@@ -36,9 +39,10 @@ def _worker(conn) -> None:
 
 
 class _Worker:
-    def __init__(self, context):
+    def __init__(self, context, others: list["_Worker"]):
         self.conn, child = context.Pipe()
-        self.process = context.Process(target=_worker, args=(child,), daemon=True)
+        inherited = [w.conn for w in others] if context.get_start_method() == "fork" else []
+        self.process = context.Process(target=_worker, args=(child, inherited), daemon=True)
         self.process.start()
         child.close()
         self.task: Task | None = None
@@ -70,6 +74,20 @@ class LocalExecutor:
     def __init__(self, workers: int | None = None):
         self.workers = max(1, workers or os.cpu_count() or 1)
         self.name = f"{self.workers} local worker{'s' if self.workers != 1 else ''}"
+        # Linux: fork, a copy of this process with the simulator imported, in milliseconds
+        # (started before the progress bar's thread, see start); elsewhere a fresh interpreter
+        self.context = multiprocessing.get_context("fork" if sys.platform == "linux" else "spawn")
+        self.pool: list[_Worker] = []
+
+    def _new_worker(self) -> _Worker:
+        return _Worker(self.context, self.pool)
+
+    def start(self, runs: int) -> None:
+        """Start the workers for this many runs (at most one each), before anything starts a thread."""
+        from cabletrans_cli.sweep import execute  # noqa: F401 - imported once, into every forked worker
+
+        while len(self.pool) < min(self.workers, runs):
+            self.pool.append(self._new_worker())
 
     def run(self, tasks: Iterable[Task], on_result: Callable[[dict], None]) -> None:
         """Every task's row to on_result as it finishes; a KeyboardInterrupt stops the workers
@@ -77,10 +95,10 @@ class LocalExecutor:
         pending = list(tasks)
         pending.reverse()  # pop() from the end: the first task first
         if not pending:
+            self.close()
             return
-        # spawn: a fresh interpreter per worker, whatever threads the sweep's process runs
-        context = multiprocessing.get_context("spawn")
-        pool = [_Worker(context) for _ in range(min(self.workers, len(pending)))]
+        self.start(len(pending))
+        pool = self.pool
         try:
             for worker in pool:
                 worker.give(pending.pop())
@@ -108,11 +126,15 @@ class LocalExecutor:
                         continue
                     if worker.conn not in ready or row["status"] == CRASHED:  # killed or dead: a fresh one
                         worker.stop(kill=True)
-                        worker = pool[k] = _Worker(context)
+                        worker = pool[k] = self._new_worker()
                     worker.task = None
                     on_result(row)
                     if pending:
                         worker.give(pending.pop())
         finally:
-            for worker in pool:
-                worker.stop(kill=worker.task is not None)
+            self.close()
+
+    def close(self) -> None:
+        for worker in self.pool:
+            worker.stop(kill=worker.task is not None)
+        self.pool = []

@@ -54,6 +54,8 @@ def run_plan(
     by_key = {run.key: run for run in plan.runs}
     finished = len(plan.runs) - len(todo)
     ran = 0
+    if hasattr(executor, "start"):
+        executor.start(len(todo))  # before the caller's progress bar starts its thread
     if progress is not None:
         progress(finished, len(plan.runs))
 
