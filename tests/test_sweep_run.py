@@ -228,3 +228,46 @@ def test_the_qp_holds_the_pair_where_the_safety_angle_puts_it(tmp_path):
         assert row["min_distance_settled_m"] == pytest.approx(2 * length * math.sin(alpha), rel=0.01)
         assert row["cable_angle_settled_deg"] == pytest.approx(20.0, abs=0.2)
         assert row["success"]
+
+
+def tasks_of(tmp_path: Path, **fields) -> list:
+    from cabletrans_cli.sweep.run import tasks
+
+    path = write_sweep(tmp_path, **fields)
+    return tasks(make_plan(path), Store(tmp_path / "out"), make_plan(path).runs)
+
+
+def test_a_worker_past_the_time_limit_is_killed_and_replaced(tmp_path, monkeypatch):
+    from dataclasses import replace
+
+    import cabletrans_cli.sweep.local as local
+
+    monkeypatch.setattr(local, "GRACE", 0.0)  # the hard limit at the run's own: the kill comes first
+    first, second = tasks_of(tmp_path, grid={"payload.mass": [0.01]})
+    rows = []
+    local.LocalExecutor(1).run([replace(first, time_limit=0.001), second], rows.append)
+    assert rows[0]["key"] == first.key and rows[0]["status"] == "timeout" and "the worker was killed" in rows[0]["error"]
+    assert rows[1]["key"] == second.key and rows[1]["status"] == "completed"  # on a fresh worker
+
+
+def test_a_worker_that_dies_has_its_run_recorded_as_crashed(tmp_path):
+    import threading
+
+    first, second = tasks_of(tmp_path, implementations=["python"], set={"duration": 20.0}, allocations=["qp"],
+                             grid={"payload.mass": [0.01, 0.011]})
+    executor = LocalExecutor(1)
+    executor.start(2)
+    pid = executor.pool[0].process.pid
+    threading.Timer(0.5, os.kill, (pid, signal.SIGKILL)).start()
+    rows = []
+    executor.run([first, replace_duration(second, 1.0)], rows.append)
+    assert rows[0]["status"] == "crashed" and "killed by signal 9" in rows[0]["error"]
+    assert rows[1]["status"] == "completed"
+
+
+def replace_duration(task, duration: float):
+    from dataclasses import replace
+
+    data = yaml.safe_load(task.spec_yaml)
+    data["duration"] = duration
+    return replace(task, spec_yaml=yaml.safe_dump(data, sort_keys=False))

@@ -68,6 +68,12 @@ class _Worker:
         self.conn.close()
 
 
+def _death(code: int | None) -> str:
+    if code is None:
+        return "its pipe closed"
+    return f"killed by signal {-code}" if code < 0 else f"exit code {code}"
+
+
 class LocalExecutor:
     """Runs tasks on `workers` processes (default: every core)."""
 
@@ -117,8 +123,8 @@ class LocalExecutor:
                         try:
                             row = worker.conn.recv()
                         except (EOFError, OSError):
-                            code = worker.process.exitcode
-                            row = failed_row(worker.task, CRASHED, f"the worker process died (exit code {code})")
+                            worker.process.join(5.0)
+                            row = failed_row(worker.task, CRASHED, f"the worker process died ({_death(worker.process.exitcode)})")
                     elif now >= worker.deadline:
                         row = failed_row(worker.task, TIMEOUT,
                                          f"time limit of {worker.task.time_limit:g} s reached; the worker was killed")
