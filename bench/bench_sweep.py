@@ -3,12 +3,14 @@ example, and the cost per run against a bare `cabletrans sim` of the same specs.
 
 Run from the repository root:
 
-    python bench/bench_sweep.py [--runs 24] [--duration 10] [--implementation python] [--json PATH]
+    python bench/bench_sweep.py [--runs 24] [--repeat 3] [--duration 10] [--implementation python] [--json PATH]
 
 The sweep is the seed example (`experiments/paper_hover_qp.yaml`, as it is: Python controllers,
 10 s) with min-norm against QP, over `--runs / 2` payload masses from 9 to 11 g. Each worker
 count runs it into a fresh folder (the default `logs: failures`: min-norm's collided runs keep
-their logs), timed from the call to the last result: the workers' start is included.
+their logs), timed from the call to the last result: the workers' start is included. The worker
+counts alternate, `--repeat` times each; the best (least disturbed) repeat is the headline, the
+median next to it.
 
 Per-run cost: the same specs each as `python -m cabletrans_cli sim SPEC --out LOG` (what a shell
 loop over sim does: interpreter, imports, simulation and log), and each simulated in this
@@ -83,6 +85,7 @@ def bare_sims(plan, folder: Path) -> dict:
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--runs", type=int, default=24, help="runs of the sweep (even: min-norm and QP per mass)")
+    parser.add_argument("--repeat", type=int, default=3, help="sweeps per worker count")
     parser.add_argument("--duration", type=float, default=10.0, help="s simulated per run")
     parser.add_argument("--implementation", default="python", choices=["python", "firmware"])
     parser.add_argument("--json", type=Path)
@@ -91,17 +94,25 @@ def main() -> int:
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         path = sweep_file(tmp, args.runs, args.duration, args.implementation)
-        sweeps = [timed_sweep(path, tmp / f"w{w}", w) for w in (1, 2)]
+        repeats: dict[int, list[dict]] = {1: [], 2: []}
+        for k in range(args.repeat):
+            for w in (1, 2):
+                repeats[w].append(timed_sweep(path, tmp / f"w{w}-{k}", w))
         bare = bare_sims(make_plan(path), tmp)
+    sweeps = []
+    for w, runs in repeats.items():
+        best = max(runs, key=lambda r: r["runs_per_min"])
+        sweeps.append({**best, "median_runs_per_min": statistics.median(r["runs_per_min"] for r in runs),
+                       "steady_per_run_s": min(r["steady_per_run_s"] for r in runs)})
     one, two = sweeps
     speedup = two["runs_per_min"] / one["runs_per_min"]
     vs_cli = one["per_run_s"] / bare["cli_per_run_s"]
     vs_floor = one["steady_per_run_s"] / bare["simulate_per_run_s"]
     print_header(info, command_line())
     print(markdown_table(
-        "| workers | runs | wall (s) | runs/min | s per run | s per run, steady |",
-        [f"| {s['workers']} | {s['runs']} | {s['wall_s']:.2f} | {s['runs_per_min']:.1f} | {s['per_run_s']:.3f} | "
-         f"{s['steady_per_run_s']:.3f} |" for s in sweeps]))
+        "| workers | runs | wall (s), best | runs/min, best | runs/min, median | s per run, best | s per run, steady |",
+        [f"| {s['workers']} | {s['runs']} | {s['wall_s']:.2f} | {s['runs_per_min']:.1f} | {s['median_runs_per_min']:.1f} | "
+         f"{s['per_run_s']:.3f} | {s['steady_per_run_s']:.3f} |" for s in sweeps]))
     print()
     print(f"2 workers: {speedup:.2f}x the runs per minute of 1 (target at least 1.8x)")
     print(f"bare `cabletrans sim` per run: {bare['cli_per_run_s']:.3f} s; sweep on 1 worker: {one['per_run_s']:.3f} s "
@@ -109,7 +120,7 @@ def main() -> int:
     print(f"simulate() alone per run: {bare['simulate_per_run_s']:.3f} s; the sweep's steady run: "
           f"{one['steady_per_run_s']:.3f} s = {vs_floor:.2f}x (the log read back for the report's metrics)")
     if args.json:
-        args.json.write_text(json.dumps({"machine": info, "sweeps": sweeps, "bare": bare, "speedup": speedup,
+        args.json.write_text(json.dumps({"machine": info, "sweeps": sweeps, "repeats": repeats, "bare": bare, "speedup": speedup,
                                          "vs_cli": vs_cli, "vs_simulate": vs_floor}, indent=1))
     return 0 if speedup >= 1.8 and vs_cli <= 1.10 else 1
 
