@@ -31,7 +31,7 @@ from cabletrans_cli.sweep.store import Store
 SAMPLE_BINS = 5
 DISTRIBUTION_METRICS = ("error_rms_settled_cm", "min_distance_m", "load_share_max_pct", "cable_angle_settled_deg",
                         "collision_time_s", "qp_failures")
-WORST = 15
+WORST = 16  # rows of the worst runs' table, shared among the implementations and allocations
 
 
 def group_label(row) -> str:
@@ -264,7 +264,9 @@ def _summary_html(table: pd.DataFrame, meta: dict) -> str:
 
 
 def _worst_html(table: pd.DataFrame, folder: Path, out: Path) -> str:
-    rows = worst(table)
+    # the worst of each implementation and allocation: one that fails everywhere must not hide the other
+    groups = table.groupby(table.apply(group_label, axis=1), sort=False)
+    rows = pd.concat([worst(runs, max(3, WORST // groups.ngroups)) for _, runs in groups])
     if rows.empty:
         return "<h2>Worst runs</h2><p>Every run succeeded.</p>"
     params = _param_columns(table)
