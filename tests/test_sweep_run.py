@@ -96,8 +96,13 @@ def test_the_same_grid_on_a_dask_cluster_gives_the_same_table(local_grid, tmp_pa
         from cabletrans_cli.sweep.cluster import DaskExecutor
 
         result = run_plan(make_plan(path), tmp_path / "dask", DaskExecutor(cluster))
+        # and from the command line, by the scheduler's address
+        command = cabletrans("sweep", path, "--out", tmp_path / "cli", "--cluster", cluster.scheduler_address, cwd=tmp_path)
     assert len(result.table) == 8
     pd.testing.assert_frame_equal(result.table[RESULTS], local.table[RESULTS])
+    assert command.returncode == 0, command.stderr
+    assert "8 run now on Dask cluster tcp://" in command.stdout
+    pd.testing.assert_frame_equal(pd.read_parquet(tmp_path / "cli" / "runs.parquet")[RESULTS], local.table[RESULTS])
 
 
 class StopAfter:
