@@ -28,7 +28,7 @@ from cabletrans_cli.spec import Experiment, load_spec
 from cabletrans_cli.spec.fields import show
 from cabletrans_cli.spec.messages import format_error, one_line
 from cabletrans_cli.spec.yaml_flavour import Loader
-from cabletrans_cli.sweep.file import MAX_RUNS, SweepFile, load_sweep, read_text
+from cabletrans_cli.sweep.file import MAX_RUNS, Range, SweepFile, load_sweep, read_text
 from cabletrans_cli.sweep.paths import PathError, parse_path, set_path
 from cabletrans_cli.sweep.ring import COUNT_PATH, set_count
 
@@ -87,7 +87,7 @@ def _validate(data: dict, base: Path, what: str, source: str) -> Experiment:
 
 
 def _describe(params: dict) -> str:
-    return "the run " + ", ".join(f"{k} = {show(v) if not isinstance(v, (int, float)) else v}" for k, v in params.items())
+    return "the run " + ", ".join(f"{k} = {v if isinstance(v, (int, float)) else show(v)}" for k, v in params.items())
 
 
 def make_plan(sweep_path: str | Path) -> Plan:
@@ -95,9 +95,9 @@ def make_plan(sweep_path: str | Path) -> Plan:
     sweep = load_sweep(sweep_path)
     source = str(sweep_path)
     base_path = Path(os.path.normpath(sweep_path.parent / sweep.base))  # an absolute base stays as it is
-    load_spec(base_path)  # the base spec's own problems, in the spec's words
-    base_data = yaml.load(read_text(base_path, "spec file"), Loader=Loader)  # noqa: S506
-    base_hash = hashlib.sha256(load_spec(base_path).to_yaml().encode()).hexdigest()
+    base = load_spec(base_path)  # the base spec's own problems, in the spec's words
+    base_data = yaml.load(read_text(base_path, "spec file"), Loader=Loader)  # noqa: S506 - the spec's safe loader
+    base_hash = hashlib.sha256(base.to_yaml().encode()).hexdigest()
 
     for section, paths in (("set", sweep.set), ("grid", sweep.grid),
                            ("samples.fields", sweep.samples.fields if sweep.samples else {})):
@@ -126,8 +126,7 @@ def make_plan(sweep_path: str | Path) -> Plan:
         raise InputError(f"{source}: seeds: the base spec has no sensing section, so every seed would run the same; "
                          "add the measurement model (docs/spec.md, `sensing`) to the base spec or to `set`")
 
-    axes = {path: (values.values() if hasattr(values, "values") and not isinstance(values, list) else list(values))
-            for path, values in sweep.grid.items()}
+    axes = {path: values.values() if isinstance(values, Range) else list(values) for path, values in sweep.grid.items()}
     # each axis value alone on the fixed fields: a bad value is named with its axis
     for path, values in axes.items():
         for value in values:
