@@ -276,3 +276,15 @@ def replace_duration(task, duration: float):
     data = yaml.safe_load(task.spec_yaml)
     data["duration"] = duration
     return replace(task, spec_yaml=yaml.safe_dump(data, sort_keys=False))
+
+
+def test_noise_seeds_draw_the_measurement_noise_anew(tmp_path):
+    path = write_sweep(tmp_path, allocations=["qp"], seeds=[0, 1, 0 + 2], grid={},
+                       set={"duration": 1.2, "sensing.mocap.noise": [0.002, 0.002, 0.002]})
+    table = run_plan(make_plan(path), tmp_path / "out", LocalExecutor(2), report=False).table
+    assert list(table["sensing.seed"]) == [0, 1, 2] and table["success"].all()
+    # the robots see the payload through 2 mm of noise per axis: the median of |N(0, s^2 I_3)| is
+    # 1.538 s, 3.08 mm (a 1.2 s run's sample of it), differently per seed
+    seen = table["view_payload_error_mm"]
+    assert list(seen) == pytest.approx([1.538 * 2.0] * 3, rel=0.2)
+    assert table["error_rms_cm"].nunique() == 3
