@@ -14,8 +14,9 @@ median next to it.
 
 Per-run cost: the same specs each as `python -m cabletrans_cli sim SPEC --out LOG` (what a shell
 loop over sim does: interpreter, imports, simulation and log), and each simulated in this
-process (`sim.simulate`, imports done: the floor). The sweep's run on one worker is compared
-with both, its steady rate (from its first result to its last) with the floor. Exits 1 when
+process (`sim.simulate`, imports done), and then its log read back into the report's metrics
+(what a sweep's run does besides simulating). The sweep's run on one worker is compared with
+the command, its steady rate (from its first result to its last) with the in-process times. Exits 1 when
 2 workers are below 1.8x the runs per minute of one, or a sweep's run costs more than 1.1x a
 bare `cabletrans sim`.
 """
@@ -34,6 +35,8 @@ from pathlib import Path
 import yaml
 
 from cabletrans_cli.config import resolve
+from cabletrans_cli.report.frames import load_run
+from cabletrans_cli.report.metrics import run_metrics
 from cabletrans_cli.sim import simulate
 from cabletrans_cli.spec import parse_spec
 from cabletrans_cli.sweep import make_plan, run_plan
@@ -67,7 +70,7 @@ def timed_sweep(path: Path, folder: Path, workers: int) -> dict:
 
 
 def bare_sims(plan, folder: Path) -> dict:
-    cli, inproc = [], []
+    cli, inproc, metrics = [], [], []
     for k, run in enumerate(plan.runs):
         spec = folder / f"run{k}.yaml"
         spec.write_text(run.spec_yaml)
@@ -79,7 +82,11 @@ def bare_sims(plan, folder: Path) -> dict:
         start = time.perf_counter()
         simulate(config, folder / f"inproc{k}.mcap")
         inproc.append(time.perf_counter() - start)
-    return {"cli_per_run_s": statistics.fmean(cli), "simulate_per_run_s": statistics.fmean(inproc)}
+        start = time.perf_counter()
+        run_metrics(load_run(folder / f"inproc{k}.mcap"), run.settle)
+        metrics.append(time.perf_counter() - start)
+    return {"cli_per_run_s": statistics.fmean(cli), "simulate_per_run_s": statistics.fmean(inproc),
+            "metrics_per_run_s": statistics.fmean(metrics)}
 
 
 def main() -> int:
@@ -117,11 +124,15 @@ def main() -> int:
     print(f"2 workers: {speedup:.2f}x the runs per minute of 1 (target at least 1.8x)")
     print(f"bare `cabletrans sim` per run: {bare['cli_per_run_s']:.3f} s; sweep on 1 worker: {one['per_run_s']:.3f} s "
           f"= {vs_cli:.2f}x (target at most 1.10x)")
+    floor = bare["simulate_per_run_s"] + bare["metrics_per_run_s"]
     print(f"simulate() alone per run: {bare['simulate_per_run_s']:.3f} s; the sweep's steady run: "
-          f"{one['steady_per_run_s']:.3f} s = {vs_floor:.2f}x (the log read back for the report's metrics)")
+          f"{one['steady_per_run_s']:.3f} s = {vs_floor:.2f}x")
+    print(f"simulate() + the report's metrics (the log read back) per run: {floor:.3f} s; the sweep's steady run "
+          f"= {one['steady_per_run_s'] / floor:.2f}x (the runner's own cost per run)")
     if args.json:
         args.json.write_text(json.dumps({"machine": info, "sweeps": sweeps, "repeats": repeats, "bare": bare, "speedup": speedup,
-                                         "vs_cli": vs_cli, "vs_simulate": vs_floor}, indent=1))
+                                         "vs_cli": vs_cli, "vs_simulate": vs_floor,
+                                         "vs_simulate_and_metrics": one["steady_per_run_s"] / floor}, indent=1))
     return 0 if speedup >= 1.8 and vs_cli <= 1.10 else 1
 
 
