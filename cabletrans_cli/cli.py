@@ -275,20 +275,22 @@ def sweep(
             from cabletrans_cli.sweep.local import LocalExecutor
 
             executor = LocalExecutor(workers)
+        def opened(r) -> None:
+            if r.base_changed:
+                err.print(f"[yellow]warning:[/] the base spec {escape(str(plan.base_path))} changed since this folder's "
+                          f"last sweep; its runs are new runs" + (f" and {r.set_aside} earlier results are set aside "
+                          "(kept in runs.jsonl, left out of the table)" if r.set_aside else ""),
+                          highlight=False, soft_wrap=True)
+            elif r.set_aside:
+                err.print(f"[yellow]note:[/] {r.set_aside} earlier results of {escape(str(folder))} are no run of this "
+                          "sweep file; set aside (kept in runs.jsonl, left out of the table)", highlight=False, soft_wrap=True)
+
         bar = _sweep_progress()
         try:
-            result = run_plan(plan, folder, executor, progress=bar.update, retry=retry)
+            result = run_plan(plan, folder, executor, progress=bar.update, retry=retry, opened=opened)
         finally:
             bar.stop()
         r = result.resume
-        if r.base_changed:
-            err.print(f"[yellow]warning:[/] the base spec {escape(str(plan.base_path))} changed since this folder's last "
-                      f"sweep; its runs are new runs" + (f" and {r.set_aside} earlier results are set aside "
-                      "(kept in runs.jsonl, left out of the table)" if r.set_aside else ""),
-                      highlight=False, soft_wrap=True)
-        elif r.set_aside:
-            err.print(f"[yellow]note:[/] {r.set_aside} earlier results of {escape(str(folder))} are no run of this sweep "
-                      "file; set aside (kept in runs.jsonl, left out of the table)", highlight=False, soft_wrap=True)
         out.print(
             f"sweep '{escape(plan.name)}': {len(plan.runs)} runs, {len(r.done)} already done, {result.ran} run now "
             f"on {escape(executor.name)}" + (f", [red]{result.missing} missing (interrupted)[/]" if result.missing else ""),

@@ -46,10 +46,14 @@ def run_plan(
     progress: Callable[[int, int], None] | None = None,
     retry: bool = False,
     report: bool = True,
+    opened: Callable[[Resume], None] | None = None,
 ) -> SweepResult:
-    """Run what is missing; progress(finished, total) after each run (and once at the start)."""
+    """Run what is missing; opened(resume) once the folder says what is done, progress(finished,
+    total) after each run (and once at the start)."""
     store = Store(folder)
     resume = store.open(plan, retry)
+    if opened is not None:
+        opened(resume)
     todo = [run for run in plan.runs if run.key not in resume.done]
     by_key = {run.key: run for run in plan.runs}
     finished = len(plan.runs) - len(todo)
