@@ -285,7 +285,7 @@ def sweep(
                 err.print(f"[yellow]note:[/] {r.set_aside} earlier results of {escape(str(folder))} are no run of this "
                           "sweep file; set aside (kept in runs.jsonl, left out of the table)", highlight=False, soft_wrap=True)
 
-        bar = _sweep_progress()
+        bar = _SweepProgress()
         try:
             result = run_plan(plan, folder, executor, progress=bar.update, retry=retry, opened=opened)
         finally:
@@ -309,7 +309,7 @@ def sweep(
     _guard(run)
 
 
-class _sweep_progress:
+class _SweepProgress:
     """The sweep's bar: runs done of all, runs per minute, time left."""
 
     def __init__(self):
