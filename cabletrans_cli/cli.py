@@ -248,7 +248,7 @@ def sweep(
     ] = None,
     cluster: Annotated[
         Optional[str],
-        typer.Option("--cluster", help="Run on a Dask distributed scheduler, e.g. tcp://HOST:8786 (pip install 'cabletrans[cluster]')."),
+        typer.Option("--cluster", help="Run on a Dask distributed scheduler, e.g. tcp://HOST:8786 (pip install 'cabletrans\\[cluster]')."),
     ] = None,
     retry: Annotated[
         bool, typer.Option("--retry", help="Run again the runs that raised, timed out or crashed before.")
