@@ -20,7 +20,7 @@ import numpy as np
 import yaml
 from pydantic import ValidationError
 
-from cabletrans_cli.config import resolve
+from cabletrans_cli.config import TeamConfig, resolve
 from cabletrans_cli.errors import InputError
 from cabletrans_cli.inputs import Target, check
 from cabletrans_cli.report.metrics import DEFAULT_SETTLE
@@ -72,18 +72,20 @@ def _apply(data: dict, path: str, value: Any) -> None:
         set_path(data, path, value)
 
 
-def _validate(data: dict, base: Path, what: str, source: str) -> Experiment:
-    """The spec data as a checked Experiment; InputError naming `what` (the axis and value)."""
+def _validate(data: dict, base: Path, what: str, source: str) -> tuple[Experiment, TeamConfig]:
+    """The spec data as a checked Experiment and its config; InputError naming `what` (the
+    axis and value)."""
     base_source = str(base)
     try:
         exp = Experiment.model_validate(data, context={"base_dir": base.parent})
     except ValidationError as exc:
         raise InputError(one_line(f"{source}: {what}: {format_error(base_source, exc.errors()[0])}")) from None
     try:
-        check(resolve(exp, base_source), base_source, Target.sim)
+        config = resolve(exp, base_source)
+        check(config, base_source, Target.sim)
     except InputError as exc:
         raise InputError(one_line(f"{source}: {what}: {exc}")) from None
-    return exp
+    return exp, config
 
 
 def _describe(params: dict) -> str:
@@ -120,7 +122,7 @@ def make_plan(sweep_path: str | Path) -> Plan:
             _apply(fixed, path, value)
         except PathError as exc:
             raise InputError(f"{source}: set {path}: {exc}") from None
-    fixed_exp = _validate(copy.deepcopy(fixed), base_path, "set", source)
+    fixed_exp, _ = _validate(copy.deepcopy(fixed), base_path, "set", source)
     implementations = sweep.implementations or [fixed_exp.controller.implementation]
     if sweep.seeds is not None and fixed_exp.sensing is None and not any(p.startswith("sensing") for p in [*sweep.grid, *sampled]):
         raise InputError(f"{source}: seeds: the base spec has no sensing section, so every seed would run the same; "
@@ -185,7 +187,7 @@ def _planned(fixed: dict, params: dict, base_path: Path, source: str, sweep: Swe
                 _apply(data, path, value)
     except PathError as exc:
         raise InputError(f"{source}: {_describe(params)}: {exc}") from None
-    exp = _validate(data, base_path, _describe(params), source)
-    spec_yaml = exp.to_yaml()
+    exp, config = _validate(data, base_path, _describe(params), source)
+    spec_yaml = config.spec_yaml  # the spec with every default filled in (Experiment.to_yaml)
     settle = sweep.settle if sweep.settle is not None else min(DEFAULT_SETTLE, exp.duration / 2)
     return PlannedRun(spec_key(spec_yaml), params, spec_yaml, settle)
