@@ -93,9 +93,9 @@ def test_the_same_grid_on_a_dask_cluster_gives_the_same_table(local_grid, tmp_pa
     distributed = pytest.importorskip("distributed")
     path, _, local = local_grid
     with distributed.LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None) as cluster:
-        from cabletrans_cli.sweep.cluster import DaskExecutor
+        from cabletrans_cli.sweep import sweep
 
-        result = run_plan(make_plan(path), tmp_path / "dask", DaskExecutor(cluster))
+        result = sweep(path, tmp_path / "dask", cluster=cluster)  # the Python API, with a cluster object
         # and from the command line, by the scheduler's address
         command = cabletrans("sweep", path, "--out", tmp_path / "cli", "--cluster", cluster.scheduler_address, cwd=tmp_path)
     assert len(result.table) == 8

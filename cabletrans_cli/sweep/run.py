@@ -32,8 +32,9 @@ class SweepResult:
 
 def tasks(plan: Plan, store: Store, todo: list) -> list[Task]:
     sweep = plan.sweep
+    # absolute paths: a Dask worker may start elsewhere (the folder on a shared file system)
     return [
-        Task(run.key, run.spec_yaml, str(plan.base_path.parent), str(store.log_path(run.key)),
+        Task(run.key, run.spec_yaml, str(plan.base_path.parent.absolute()), str(store.log_path(run.key).absolute()),
              sweep.logs, run.settle, sweep.tracked_below, sweep.time_limit)
         for run in todo
     ]
