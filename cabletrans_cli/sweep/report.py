@@ -172,7 +172,8 @@ def distribution_figure(frame: pd.DataFrame) -> Figure | None:
     axes = fig.subplots((len(metrics) + 2) // 3, min(3, len(metrics)), squeeze=False).ravel()
     for ax, key in zip(axes, metrics):
         data = [pd.to_numeric(frame.loc[frame["group"] == g, key], errors="coerce").dropna().to_numpy() for g in groups]
-        ax.boxplot([d if len(d) else [np.nan] for d in data], tick_labels=groups)
+        ax.boxplot([d if len(d) else [np.nan] for d in data])
+        ax.set_xticks(range(1, len(groups) + 1), groups)
         metric = BY_KEY[key]
         ax.set_title(f"{metric.label} ({metric.unit})" if metric.unit else metric.label, fontsize=9)
         ax.tick_params(labelsize=7)
