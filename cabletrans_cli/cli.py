@@ -256,7 +256,7 @@ def sweep(
 ):
     """Run a parameter study or Monte Carlo: every run of the sweep file, on all local cores or a Dask cluster.
 
-    The folder gets runs.parquet and runs.csv (every run's parameters, status and the report's metrics), the runs' specs and logs, and report.html (where runs fail). A run that raises or outlives the time limit is recorded and the sweep goes on; Ctrl-C stops it (exit 130) with every finished run kept, and running it again runs only what is missing. Exit codes: 0 every run has its result, 1 some run raised, timed out or crashed, 2 bad input, 130 Ctrl-C.
+    The folder gets runs.parquet and runs.csv (every run's parameters, status and the report's metrics), the runs' specs and logs, and report.html (where runs fail). A run that raises or outlives the time limit is recorded and the sweep goes on; Ctrl-C stops it (exit 130) with every finished run kept, and running it again runs only what is missing. Exit codes: 0 every run has its result, 1 some run raised, timed out or crashed, 2 bad input, 130 Ctrl-C, 143 SIGTERM.
     """
 
     def run():
@@ -301,8 +301,8 @@ def sweep(
         out.print(f"table    {store.path('runs.parquet')}, {store.path('runs.csv')}", highlight=False, soft_wrap=True, markup=False)
         if result.report is not None:
             out.print(f"report   {result.report}", highlight=False, soft_wrap=True, markup=False)
-        if result.interrupted:
-            raise typer.Exit(Outcome.interrupted.exit_code)
+        if result.stopped is not None:
+            raise typer.Exit(result.stopped.exit_code)
         failed = result.table["status"].isin(["error", "timeout", "crashed"]).any() if len(result.table) else False
         raise typer.Exit(1 if failed else 0)
 

@@ -183,7 +183,8 @@ def test_the_command_line_resumes_and_detects_a_changed_base_spec(tmp_path):
     assert "min-norm (firmware)" in report.stdout and (tmp_path / "out" / "report.html").exists()
 
 
-def test_ctrl_c_stops_the_sweep_with_every_finished_run_kept(tmp_path):
+@pytest.mark.parametrize("stop, code", [(signal.SIGINT, 130), (signal.SIGTERM, 143)])
+def test_ctrl_c_stops_the_sweep_with_every_finished_run_kept(tmp_path, stop, code):
     path = write_sweep(tmp_path, implementations=["python"], set={"duration": 4.0},
                        grid={"payload.mass": [0.01, 0.011, 0.012, 0.013, 0.014, 0.015]})
     rows = tmp_path / "out" / "runs.jsonl"
@@ -192,9 +193,9 @@ def test_ctrl_c_stops_the_sweep_with_every_finished_run_kept(tmp_path):
     deadline = time.monotonic() + 90
     while time.monotonic() < deadline and (not rows.exists() or len(rows.read_text().splitlines()) < 2):
         time.sleep(0.05)
-    process.send_signal(signal.SIGINT)
+    process.send_signal(stop)
     stdout, stderr = process.communicate(timeout=60)
-    assert process.returncode == 130, stderr
+    assert process.returncode == code, stderr
     done = [json.loads(line) for line in rows.read_text().splitlines()]
     assert 2 <= len(done) < 12
     table = pd.read_csv(tmp_path / "out" / "runs.csv")

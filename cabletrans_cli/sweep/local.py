@@ -35,7 +35,11 @@ def _worker(conn, inherited) -> None:
             return  # the sweep is gone
         if task is None:
             return
-        conn.send(execute(task))
+        row = execute(task)
+        try:
+            conn.send(row)
+        except OSError:
+            return  # the sweep stopped while this run went on: its result goes with it
 
 
 class _Worker:

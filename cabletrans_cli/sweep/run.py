@@ -9,6 +9,8 @@ from typing import Callable
 
 import pandas as pd
 
+from cabletrans_cli.outcome import Outcome
+from cabletrans_cli.stops import Terminated, stops
 from cabletrans_cli.sweep.execute import Task
 from cabletrans_cli.sweep.plan import Plan
 from cabletrans_cli.sweep.store import Resume, Store
@@ -20,9 +22,13 @@ class SweepResult:
     plan: Plan
     resume: Resume
     ran: int  # runs finished by this call
-    interrupted: bool  # Ctrl-C stopped it; every finished run is in the folder
+    stopped: Outcome | None  # interrupted (Ctrl-C) or terminated (SIGTERM); every finished run is in the folder
     table: pd.DataFrame
     report: Path | None
+
+    @property
+    def interrupted(self) -> bool:
+        return self.stopped is not None
 
     @property
     def missing(self) -> int:
@@ -74,15 +80,19 @@ def run_plan(
         if progress is not None:
             progress(finished, len(plan.runs))
 
-    interrupted = False
-    try:
-        executor.run(tasks(plan, store, todo), on_result)
-    except KeyboardInterrupt:
-        interrupted = True
-    table = store.write_table()
+    stopped = None
+    # Ctrl-C or SIGTERM stop the runs once; the table is then written whatever comes next
+    with stops():
+        try:
+            executor.run(tasks(plan, store, todo), on_result)
+        except KeyboardInterrupt:
+            stopped = Outcome.interrupted
+        except Terminated:
+            stopped = Outcome.terminated
+        table = store.write_table()
     html = None
     if report and len(table):
         from cabletrans_cli.sweep.report import write_sweep_report
 
         html = write_sweep_report(store)
-    return SweepResult(Path(folder), plan, resume, ran, interrupted, table, html)
+    return SweepResult(Path(folder), plan, resume, ran, stopped, table, html)
