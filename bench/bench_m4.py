@@ -39,7 +39,7 @@ from pathlib import Path
 
 import yaml
 
-from common import (ROOT, command_line, machine, markdown_table, print_header, ring_robots, ring_safety_angle,
+from common import (ROOT, command_line, machine, markdown_table, print_header, ring_robots,
                     tool_version)
 
 sys.path.insert(0, str(ROOT))  # run as a script from a checkout
@@ -52,6 +52,7 @@ from cabletrans_cli.firmware.native import ffi  # noqa: E402
 from cabletrans_cli.inputs import load_config  # noqa: E402
 from cabletrans_cli.physics import make_physics  # noqa: E402
 from cabletrans_cli.spec import parse_spec  # noqa: E402
+from cabletrans_cli.sweep.ring import ring_safety_angle  # noqa: E402
 
 FIRMWARE = ROOT / "firmware"
 DRIVERS = ROOT / "bench" / "firmware"

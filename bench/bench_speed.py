@@ -30,7 +30,10 @@ from pathlib import Path
 
 import yaml
 
-from common import ROOT, command_line, machine, markdown_table, print_header, ring_robots, ring_safety_angle
+from common import ROOT, command_line, machine, markdown_table, print_header, ring_robots
+
+sys.path.insert(0, str(ROOT))  # this checkout's: the runs it measures start their own
+from cabletrans_cli.sweep.ring import ring_safety_angle  # noqa: E402
 
 FROM_VERTICAL = 35.0  # deg, the seed example's cable angle
 MASS_PER_ROBOT = 0.005  # kg

@@ -6,7 +6,6 @@ they `import common`.
 
 from __future__ import annotations
 
-import math
 import os
 import platform
 import shlex
@@ -113,14 +112,6 @@ def drift(x, step: float, reversion: float, rng: np.random.Generator):
 
 # ---------------------------------------------------------------------------------------------
 # teams
-
-
-def ring_safety_angle(n: int, from_vertical: float) -> float:
-    """deg: the automatic hyperplanes' safety angle at which n robots in a ring keep their
-    cables from_vertical (deg) at hover (docs/spec.md, "Rings of robots"): a smaller one lets the
-    ring draw in, and from 8 robots on the team then falls."""
-    lean = math.tan(math.radians(from_vertical)) * math.sin(math.pi / n)
-    return math.degrees(math.atan(lean))
 
 
 def ring_robots(n: int, from_vertical, start: float = 90.0, **fields) -> list[dict]:

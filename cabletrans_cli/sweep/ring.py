@@ -19,8 +19,9 @@ MAX_COUNT = 64
 
 
 def ring_safety_angle(n: int, from_vertical: float) -> float:
-    """deg: the safety angle at which n robots in a ring keep their cables from_vertical (deg)
-    at hover: atan(tan(theta) sin(180 deg / n))."""
+    """deg: the automatic hyperplanes' safety angle at which n robots in a ring keep their
+    cables from_vertical (deg) at hover, atan(tan(theta) sin(180 deg / n)) (docs/spec.md, "Rings
+    of robots"): a smaller one lets the ring draw in, and from 8 robots on the team then falls."""
     return math.degrees(math.atan(math.tan(math.radians(from_vertical)) * math.sin(math.pi / n)))
 
 
