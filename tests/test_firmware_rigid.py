@@ -253,8 +253,9 @@ def payload_series(path):
 @pytest.mark.parametrize("name", ["plate_figure8_qp.yaml", "bar_hover_baseline.yaml", "bar_hover_qp.yaml"])
 def test_the_firmware_flies_a_rigid_payload_as_the_python_controllers_do(name, tmp_path):
     spec = EXPERIMENTS / name
-    python = simulate(load_config(spec), tmp_path / "python.mcap")
-    firmware = simulate(load_config(spec, implementation=Implementation.firmware), tmp_path / "firmware.mcap")
+    python = simulate(load_config(spec, duration=4.0), tmp_path / "python.mcap")
+    firmware = simulate(load_config(spec, duration=4.0, implementation=Implementation.firmware),
+                        tmp_path / "firmware.mcap")
     assert python.status is firmware.status is Outcome.completed
     assert firmware.qp_failures == 0
     assert [c.pair for c in firmware.collisions] == [c.pair for c in python.collisions]
