@@ -14,7 +14,6 @@ Bounds:
 """
 
 import math
-import sys
 from pathlib import Path
 
 import numpy as np
@@ -37,8 +36,7 @@ from cabletrans_cli.outcome import Outcome
 from cabletrans_cli.physics import make_physics
 from cabletrans_cli.sim import simulate
 
-sys.path.insert(0, str(Path(__file__).resolve().parent))
-from test_firmware import (  # noqa: E402
+from test_firmware import (
     LOOP_FORCE_ABS, LOOP_FORCE_REL, LOOP_MU_REL, LOOP_Q_ABS, LOOP_TORQUE_ABS, LOOP_TORQUE_REL, command_excess,
     excess, on_firmware, seen_by)
 
@@ -245,8 +243,7 @@ def test_rigid_controller_matches_python_along_a_closed_loop_run(name):
 def payload_series(path):
     messages = [m for _, m in read_log(path).messages("/payload/state")]
     position = np.array([m["position"] for m in messages])
-    attitude = np.array([[m["orientation"][k] for k in "xyzw"] if isinstance(m["orientation"], dict)
-                         else m["orientation"] for m in messages])
+    attitude = np.array([m["orientation"] for m in messages])
     return position, attitude
 
 

@@ -482,7 +482,7 @@ def test_fly_lifts_a_rigid_plate_from_the_floor_to_its_attitude_and_sets_it_down
     assert len(held) > 40  # the log's 50 Hz
     for m in held:
         assert math.dist(m["position"], (0.0, 0.0, 0.5)) < 0.02
-        x, y, z, w = (m["orientation"][k] for k in "xyzw") if isinstance(m["orientation"], dict) else m["orientation"]
+        x, y, z, w = m["orientation"]
         assert math.degrees(2.0 * math.atan2(x, w)) == pytest.approx(10.0, abs=3.0)  # the roll asked for
     assert states[-1][1]["position"][2] < 0.01  # set down again
     counts = read_log(server.log_path).messages("/summary")[-1][1]["robots"]

@@ -266,6 +266,5 @@ def test_the_firmware_lifts_the_plate_as_the_python_controllers_do(lift, tmp_pat
 
     a, b = at_switch_back(log), at_switch_back(fw_log)
     assert math.dist(a["position"], b["position"]) < 1e-5
-    qa = [a["orientation"][k] for k in "xyzw"] if isinstance(a["orientation"], dict) else a["orientation"]
-    qb = [b["orientation"][k] for k in "xyzw"] if isinstance(b["orientation"], dict) else b["orientation"]
+    qa, qb = a["orientation"], b["orientation"]
     assert math.degrees(2.0 * math.acos(min(1.0, abs(sum(x * y for x, y in zip(qa, qb)))))) < 1e-3

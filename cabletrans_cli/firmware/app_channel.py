@@ -17,7 +17,6 @@ from cabletrans_cli.vec3 import Quat, Vec
 
 PLATFORM_PORT = 13
 APP_CHANNEL = 2
-MTU = 30  # APPCHANNEL_MTU
 
 PAYLOAD_POSE = 1  # position (m) and attitude (x, y, z, w), float32
 ATTITUDE_REFERENCE = 2  # attitude (x, y, z, w) and steady body rate (rad/s), float32

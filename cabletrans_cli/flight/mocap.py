@@ -332,11 +332,6 @@ class Tracker:
         f = self.snapshot()
         return None if f is None else f.bodies[self.payload_body]
 
-    def payload_attitude(self):
-        """A rigid payload's attitude in the latest complete frame (None before the first)."""
-        f = self.snapshot()
-        return None if f is None else f.attitudes.get(self.payload_body)
-
     def payload_velocity(self) -> tuple[float, float, float]:
         """By differencing over the last two frame intervals (NaN until there are three)."""
         with self._lock:
