@@ -168,8 +168,7 @@ static float column(const ct_qp *qp, const solver *sv, int p, float *kp) {
 
 /* Does the cached factor factor the active rows? Its value depends on their robots and normals. */
 static int cached(const ct_qp *qp, const solver *sv) {
-  /* moment rows turn with the payload: their factor is never kept */
-  if (qp->moment || qp->cache_count != sv->count || qp->cache_team != qp->team_size) return 0;
+  if (qp->cache_count != sv->count || qp->cache_team != qp->team_size) return 0;
   for (int k = 0; k < sv->count; k++) {
     const int r = sv->active[k];
     const ct_vec3 a = qp->cache_normal[k], b = qp->normal[r];
@@ -610,7 +609,7 @@ static int solve_from(ct_qp *qp, const ct_qp_warm *start, ct_qp_warm *warm, ct_v
     /* the next solve starts from this active set and its factor: the solution's or, out of
        steps or work, one it goes on from */
     if (sv->dense) { /* the blocks are rebuilt at every warm start: O(n) */
-      if (qp->moment) qp->cache_count = -1;
+      if (qp->moment) qp->cache_count = -1; /* moment rows turn with the payload: their factor is never kept */
       else if (unchanged) qp->cache_count = sv->count;
       else remember(qp, sv);
     }
